@@ -1,0 +1,1 @@
+"""One module per `searchlight` subcommand: ``configure(parser)`` and ``run(args) -> int``."""
