@@ -1,0 +1,55 @@
+"""Person detectors behind one interface, created by name.
+
+    det = create("ssdlite", threshold=0.4, threads=1)
+    people = det.detect(frame_bgr)
+
+Backends are imported only when created, so ``hog`` never loads onnxruntime and vice versa.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from typing import Any
+
+from drone_agent.errors import StartupError
+from drone_agent.vision.detectors.base import Detection, Detector, StageTimer, models_dir
+
+__all__ = ["REGISTRY", "Detection", "Detector", "StageTimer", "available", "create", "models_dir"]
+
+# name -> (module, factory function, fixed settings). Each factory takes its typed config.
+REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "ssdlite": ("drone_agent.vision.detectors.onnx_ssd", "create_ssdlite", {"variant": "fp32"}),
+    "ssdlite-int8": ("drone_agent.vision.detectors.onnx_ssd", "create_ssdlite", {"variant": "int8"}),
+    "ssdlite-opencv": ("drone_agent.vision.detectors.opencv_ssd", "create_ssdlite_opencv", {}),
+    "hog": ("drone_agent.vision.detectors.hog", "create_hog", {}),
+    "haar": ("drone_agent.vision.detectors.haar", "create_haar", {}),
+    "mobilenet-ssd": ("drone_agent.vision.detectors.caffe_ssd", "create_mobilenet_ssd", {}),
+}
+
+
+def available() -> list[str]:
+    return list(REGISTRY)
+
+
+def create(name: str, **config: Any) -> Detector:
+    """Build and warm up the detector called ``name``; unknown names or settings are a StartupError."""
+    if name not in REGISTRY:
+        raise StartupError(f"unknown detector {name!r}; choose one of: {', '.join(REGISTRY)}")
+    module_name, factory_name, fixed = REGISTRY[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        raise StartupError(
+            f"detector {name!r} needs a package that is not installed ({e.name}); "
+            "install it with: pip install 'searchlight[agent]'"
+        ) from e
+    factory = getattr(module, factory_name)
+    config_cls = module.CONFIG[factory_name]
+    try:
+        cfg = config_cls(**{**config, **fixed})
+    except TypeError as e:
+        fields = ", ".join(f.name for f in dataclasses.fields(config_cls) if f.name not in fixed)
+        raise StartupError(f"bad settings for detector {name!r} ({e}); settings are: {fields}") from e
+    det: Detector = factory(cfg, name=name)
+    return det

@@ -1,0 +1,44 @@
+"""SSDLite through onnxruntime: the default person detector."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import onnxruntime as ort
+
+from drone_agent.errors import StartupError
+from drone_agent.vision.detectors.ssd_common import SsdDetector, SsdliteConfig, SsdModelInfo, resolve_model
+
+
+class OnnxSsdDetector(SsdDetector):
+    runtime = "onnxruntime"
+
+    def __init__(self, cfg: SsdliteConfig, info: SsdModelInfo, name: str) -> None:
+        super().__init__(cfg, info, name)
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = cfg.threads
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(info.path), so, providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own untyped errors for bad files
+            raise StartupError(f"model file cannot be loaded: {info.path}: {str(e).splitlines()[0]}") from e
+        self.runtime = f"onnxruntime-{cfg.variant}"
+        self._input = self.session.get_inputs()[0].name
+        if cfg.warm_up:
+            self.warm_up()
+
+    def _infer(self, batch: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        enc, logits = self.session.run(["box_encodings", "class_logits"], {self._input: batch})
+        return np.asarray(enc), np.asarray(logits)
+
+
+def create_ssdlite(cfg: SsdliteConfig, name: str = "ssdlite") -> OnnxSsdDetector:
+    return OnnxSsdDetector(cfg, resolve_model(cfg), name)
+
+
+CONFIG: dict[str, Any] = {"create_ssdlite": SsdliteConfig}
