@@ -22,6 +22,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "agent": ("drone_agent.commands.agent", "run the drone agent (on the Pi, or simulated with --sim)"),
     "gcs": ("backend.cli", "run the ground station (web app, MAVLink listener, database)"),
     "bench": ("drone_agent.commands.bench", "benchmarks that print their figures as JSON"),
+    "eval": ("drone_agent.commands.eval", "measure a person detector on a labelled folder of images"),
+    "models": ("drone_agent.commands.models", "fetch models that are not shipped (the paper's MobileNet-SSD)"),
 }
 
 

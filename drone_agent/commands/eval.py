@@ -1,0 +1,138 @@
+"""`searchlight eval --data DIR`: how well a detector finds the labelled people, and how fast.
+
+Prints precision and recall at ``--threshold``, VOC all-point AP50, AP50 by person height, false
+alarms per empty frame and milliseconds per frame; with ``--json`` one JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from drone_agent.errors import StartupError
+
+log = logging.getLogger(__name__)
+
+
+def parse_tiles(text: str) -> tuple[int, int] | None:
+    """``off``, ``320`` or ``320x64`` (tile side x overlap, pixels)."""
+    if text in ("off", "none", "0"):
+        return None
+    try:
+        parts = [int(p) for p in text.lower().split("x")]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"tiles must be SIZE or SIZExOVERLAP, not {text!r}") from e
+    if len(parts) == 1:
+        return parts[0], parts[0] // 5
+    if len(parts) == 2:
+        return parts[0], parts[1]
+    raise argparse.ArgumentTypeError(f"tiles must be SIZE or SIZExOVERLAP, not {text!r}")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, help="folder with labels.json (or a COCO JSON)")
+    parser.add_argument("--detector", default="ssdlite", help="detector name (default: ssdlite)")
+    parser.add_argument("--tiles", type=parse_tiles, default=None, metavar="SIZE[xOVERLAP]",
+                        help="tiled inference, e.g. 320x64 (default: whole frame only)")
+    parser.add_argument("--no-whole-frame", action="store_true", help="with --tiles, skip the whole-frame pass")
+    parser.add_argument("--threshold", type=float, default=0.5, help="score for precision/recall (default 0.5)")
+    parser.add_argument("--min-score", type=float, default=0.05, help="lowest score kept for AP (default 0.05)")
+    parser.add_argument("--threads", type=int, default=1, help="inference threads (default 1)")
+    parser.add_argument("--limit", type=int, default=0, help="only the first N images")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def evaluate_detector(
+    data: Path,
+    detector_name: str,
+    tiles: tuple[int, int] | None = None,
+    whole_frame: bool = True,
+    threshold: float = 0.5,
+    min_score: float = 0.05,
+    threads: int = 1,
+    limit: int = 0,
+    **detector_config: Any,
+) -> dict[str, Any]:
+    """Run one detector over a labelled folder; the figures as the JSON ``eval`` prints."""
+    import cv2
+    import numpy as np
+
+    from drone_agent.vision.detectors import create
+    from drone_agent.vision.evaluate import ScoredBoxes, evaluate, load_dataset
+    from drone_agent.vision.tiling import TiledDetector
+
+    images = load_dataset(data)
+    if limit:
+        images = images[:limit]
+    det = create(detector_name, threshold=min_score, threads=threads, **detector_config)
+    if tiles is not None:
+        det = TiledDetector(det, tile=tiles[0], overlap=tiles[1], whole_frame=whole_frame)
+    found: list[ScoredBoxes] = []
+    total_s = 0.0
+    for im in images:
+        frame = cv2.imread(str(im.file))
+        if frame is None:
+            raise StartupError(f"cannot read image {im.file}")
+        t0 = time.perf_counter()
+        dets = det.detect(frame)
+        total_s += time.perf_counter() - t0
+        found.append(
+            ScoredBoxes(
+                np.array([d.xyxy() for d in dets], dtype=np.float64).reshape(-1, 4),
+                np.array([d.score for d in dets], dtype=np.float64),
+            )
+        )
+    rep = evaluate(found, [im.persons for im in images], threshold=threshold)
+    det.close()
+
+    def r(x: float | None) -> float | None:
+        return None if x is None else round(x, 4)
+
+    return {
+        "detector": det.name,
+        "tiles": None if tiles is None else {"size": tiles[0], "overlap": tiles[1], "whole_frame": whole_frame},
+        "ap50": r(rep.ap50),
+        "precision": r(rep.precision),
+        "recall": r(rep.recall),
+        "threshold": threshold,
+        "false_alarms_per_empty_frame": r(rep.false_alarms_per_empty_frame),
+        "false_alarms_per_frame": r(rep.false_alarms_per_frame),
+        "ms_per_frame": round(1000 * total_s / max(len(images), 1), 2),
+        "ap50_by_height": {k: r(v) for k, v in rep.ap50_by_height.items()},
+        "persons_by_height": rep.persons_by_height,
+        "images": rep.images,
+        "persons": rep.persons,
+        "threads": threads,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    res = evaluate_detector(
+        args.data,
+        args.detector,
+        tiles=args.tiles,
+        whole_frame=not args.no_whole_frame,
+        threshold=args.threshold,
+        min_score=args.min_score,
+        threads=args.threads,
+        limit=args.limit,
+    )
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"detector {res['detector']}: {res['images']} images, {res['persons']} persons")
+    ap = "n/a" if res["ap50"] is None else f"{res['ap50']:.3f}"
+    print(f"  AP50 {ap}   precision {res['precision']:.3f}   recall {res['recall']:.3f}  (score >= {res['threshold']})")
+    for k, v in res["ap50_by_height"].items():
+        n = res["persons_by_height"][k]
+        print(f"  AP50 height {k:>6} px: {'n/a' if v is None else f'{v:.3f}'}  ({n} persons)")
+    fa = res["false_alarms_per_empty_frame"]
+    print(f"  false alarms per empty frame: {'n/a (no empty frames)' if fa is None else f'{fa:.2f}'}")
+    print(f"  {res['ms_per_frame']:.1f} ms per frame")
+    return 0

@@ -1,0 +1,135 @@
+"""Tiled inference: small, far people become big enough for a 300x300 network.
+
+A 1280x720 frame squeezed into 300x300 shrinks a 23 px person to about 10 px, below the SSD's
+smallest anchor (30 px). Cutting the frame into overlapping tiles, each resized to the network
+input, magnifies people by frame/tile; the optional whole-frame pass keeps the near, large ones
+that no tile holds in full. Boxes from all passes are merged with NMS, and a box cut by an inner tile
+border is dropped when another pass holds the same person.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drone_agent.errors import StartupError
+from drone_agent.vision.detectors.base import Detection, Detector, Frame
+from drone_agent.vision.detectors.nms import nms
+
+
+def tile_starts(length: int, tile: int, overlap: int) -> list[int]:
+    """Tile origins along one axis: evenly spread, first at 0, last flush with the end."""
+    if length <= tile:
+        return [0]
+    n = math.ceil((length - overlap) / (tile - overlap))
+    if n <= 1:
+        return [0]
+    step = (length - tile) / (n - 1)
+    return [round(i * step) for i in range(n)]
+
+
+def tile_grid(height: int, width: int, tile: int, overlap: int) -> list[tuple[int, int, int, int]]:
+    """(x1, y1, x2, y2) of every tile covering a height x width frame."""
+    return [
+        (x, y, min(x + tile, width), min(y + tile, height))
+        for y in tile_starts(height, tile, overlap)
+        for x in tile_starts(width, tile, overlap)
+    ]
+
+
+@dataclass(frozen=True, slots=True)
+class TileConfig:
+    tile: int = 320
+    """Tile side in frame pixels (the network input is 300, so 320 magnifies little; 160 is 1.9x)."""
+    overlap: int = 64
+    """Overlap between neighbouring tiles in pixels: at least the height of the tallest person tiled."""
+    whole_frame: bool = True
+    merge_iou: float = 0.5
+    border_px: float = 2.0
+    """A box within this distance of an inner tile edge counts as cut by it."""
+
+    def __post_init__(self) -> None:
+        if self.tile < 32:
+            raise StartupError(f"tile must be at least 32 px, not {self.tile}")
+        if not 0 <= self.overlap < self.tile:
+            raise StartupError(f"tile overlap must be within 0..tile-1, not {self.overlap}")
+
+
+def merge_detections(
+    dets: list[Detection], cut: list[bool], merge_iou: float, contain: float = 0.6
+) -> list[Detection]:
+    """NMS across passes, then drop boxes cut by a tile border that mostly lie inside a kept box."""
+    if not dets:
+        return []
+    boxes = np.array([d.xyxy() for d in dets], dtype=np.float64)
+    scores = np.array([d.score for d in dets])
+    keep = list(nms(boxes, scores, merge_iou, max_out=10_000))
+    # A partial view at a tile edge can have a low IoU with the full box yet be the same person:
+    # compare it by how much of it the full box covers (intersection over its own area).
+    out: list[int] = []
+    for i in keep:
+        if cut[i] and out:
+            kb = boxes[out]
+            ix = np.clip(np.minimum(kb[:, 2], boxes[i, 2]) - np.maximum(kb[:, 0], boxes[i, 0]), 0, None)
+            iy = np.clip(np.minimum(kb[:, 3], boxes[i, 3]) - np.maximum(kb[:, 1], boxes[i, 1]), 0, None)
+            area = max((boxes[i, 2] - boxes[i, 0]) * (boxes[i, 3] - boxes[i, 1]), 1e-9)
+            if float((ix * iy / area).max()) > contain:
+                continue
+        out.append(i)
+    return [dets[i] for i in out]
+
+
+class TiledDetector(Detector):
+    """Wraps any detector; itself a Detector, so everything downstream is unchanged."""
+
+    def __init__(
+        self,
+        detector: Detector,
+        tile: int = 320,
+        overlap: int = 64,
+        whole_frame: bool = True,
+        merge_iou: float = 0.5,
+    ) -> None:
+        super().__init__()
+        self.cfg = TileConfig(tile=tile, overlap=overlap, whole_frame=whole_frame, merge_iou=merge_iou)
+        self.inner = detector
+        self.name = f"{detector.name}-tiled{tile}"
+        self.runtime = detector.runtime
+        self.threads = detector.threads
+        self.timer = detector.timer  # one set of stage timings: the inner detector's
+        self.tiles_per_frame = 0
+
+    def detect(self, frame_bgr: Frame) -> list[Detection]:
+        h, w = frame_bgr.shape[:2]
+        grid = tile_grid(h, w, self.cfg.tile, self.cfg.overlap)
+        if len(grid) == 1 and self.cfg.whole_frame:
+            grid = []  # the frame is one tile: the whole-frame pass covers it
+        crops = [frame_bgr[y1:y2, x1:x2] for x1, y1, x2, y2 in grid]
+        many = getattr(self.inner, "detect_many", None)
+        per_tile = many(crops) if many is not None else [self.inner.detect(c) for c in crops]
+        self.tiles_per_frame = len(grid) + int(self.cfg.whole_frame)
+        dets: list[Detection] = []
+        cut: list[bool] = []
+        b = self.cfg.border_px
+        for (x1, y1, x2, y2), tile_dets in zip(grid, per_tile, strict=True):
+            for d in tile_dets:
+                # Inner edges only: a box at the frame's own edge is not cut by the tiling.
+                is_cut = (
+                    (x1 > 0 and d.x1 <= b)
+                    or (y1 > 0 and d.y1 <= b)
+                    or (x2 < w and d.x2 >= (x2 - x1) - b)
+                    or (y2 < h and d.y2 >= (y2 - y1) - b)
+                )
+                dets.append(Detection(d.x1 + x1, d.y1 + y1, d.x2 + x1, d.y2 + y1, d.score, d.label, self.name))
+                cut.append(bool(is_cut))
+        if self.cfg.whole_frame:
+            for d in self.inner.detect(frame_bgr):
+                dets.append(Detection(d.x1, d.y1, d.x2, d.y2, d.score, d.label, self.name))
+                cut.append(False)
+        with self.timer.stage("merge"):
+            return merge_detections(dets, cut, self.cfg.merge_iou)
+
+    def close(self) -> None:
+        self.inner.close()
