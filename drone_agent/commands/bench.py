@@ -14,7 +14,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK", required=True)
     for name, (module_name, help_text) in BENCHMARKS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--json", action="store_true", help="print the figures as one JSON object (the default)")
+        p.add_argument(
+            "--json", action="store_true", help="print the figures as one JSON object (the default)"
+        )
         module = importlib.import_module(module_name)
         module.configure(p)
         p.set_defaults(_bench_run=module.run)

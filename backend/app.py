@@ -1,0 +1,39 @@
+"""create_app(): the ground station's web application."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+
+from backend.drones.routes import router as drones_router
+from backend.errors import install_error_handlers
+from backend.live.routes import router as live_router
+from backend.station import GroundStation
+
+BUNDLED_FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
+
+
+def create_app(station: GroundStation) -> FastAPI:
+    """The app around an opened :class:`GroundStation`; the lifespan starts and stops its parts."""
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        await station.start()
+        try:
+            yield
+        finally:
+            await station.stop()
+
+    app = FastAPI(title="Searchlight ground station", version="0.1.0", lifespan=lifespan)
+    app.state.station = station
+    install_error_handlers(app)
+    app.include_router(drones_router)
+    app.include_router(live_router)
+    frontend = station.settings.frontend_dir or BUNDLED_FRONTEND
+    if frontend.is_dir():
+        app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")
+    return app

@@ -1,0 +1,66 @@
+"""``searchlight gcs``: the ground station (web app, MAVLink listener, database)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+from backend.settings import GcsSettings
+from drone_agent.netutil import bind_tcp
+
+log = logging.getLogger(__name__)
+
+
+def add_server_flags(parser: argparse.ArgumentParser) -> None:
+    """Flags shared by ``gcs`` and ``demo``; unset flags leave the environment and file in charge."""
+    parser.add_argument("--host", help="address to serve the web app on (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, help="HTTP port (default 8000)")
+    parser.add_argument("--db", dest="database_url", help="database URL (default: SQLite under --data-dir)")
+    parser.add_argument(
+        "--data-dir", type=Path, help="folder for the database and flight logs (default ./data)"
+    )
+    parser.add_argument("--config", type=Path, help="TOML file with a [gcs] table")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.description = (
+        "Run the ground station: the browser app on http://HOST:PORT, MAVLink from the drones on UDP, "
+        "and the database of drones and sightings. Settings come from flags, SEARCHLIGHT_* variables "
+        "or the [gcs] table of --config, in that priority."
+    )
+    add_server_flags(parser)
+    parser.add_argument("--mavlink", help="where MAVLink arrives (default udpin:0.0.0.0:14550)")
+
+
+def settings_from_args(args: argparse.Namespace) -> GcsSettings:
+    flags = {k: getattr(args, k, None) for k in ("host", "port", "database_url", "data_dir", "mavlink")}
+    return GcsSettings.load(args.config, flags)
+
+
+def serve(settings: GcsSettings, on_ready: Callable[[], None] | None = None) -> int:
+    """Open everything that can fail, then serve until SIGINT/SIGTERM.
+
+    ``on_ready`` runs once every port is bound and the database migrated, before serving starts.
+    """
+    import uvicorn
+
+    from backend.app import create_app
+    from backend.station import GroundStation
+
+    station = GroundStation(settings)
+    station.open()
+    sock = bind_tcp(settings.host, settings.port)
+    app = create_app(station)
+    config = uvicorn.Config(app, log_level="info", lifespan="on", ws_ping_interval=10, ws_ping_timeout=10)
+    server = uvicorn.Server(config)
+    log.info("ground station on http://%s:%d", settings.host, settings.port)
+    if on_ready is not None:
+        on_ready()
+    server.run(sockets=[sock])
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return serve(settings_from_args(args))

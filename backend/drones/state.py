@@ -1,0 +1,114 @@
+"""Latest state per drone, written by the MAVLink listener thread and read by the web app.
+
+Kept in memory on purpose: it changes tens of times per second and is rebuilt from the next
+heartbeat after a restart. What must survive (drones seen, sightings, logs) goes to the database.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from backend.drones.schemas import Attitude, DroneLive, LinkState
+
+
+@dataclass
+class _Drone:
+    id: int
+    last_heartbeat: float | None = None
+    armed: bool = False
+    system_status: int = 0
+    mav_type: int = 0
+    autopilot: int = 0
+    attitude: Attitude | None = None
+    attitude_time: float | None = None
+    messages: int = 0
+    link: LinkState = "ok"
+
+
+@dataclass
+class DroneRegistry:
+    """Thread-safe; ``clock`` is injectable so link-loss logic is tested without sleeping."""
+
+    link_timeout_s: float
+    clock: Callable[[], float] = time.monotonic
+    _drones: dict[int, _Drone] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def _get(self, system_id: int) -> tuple[_Drone, bool]:
+        drone = self._drones.get(system_id)
+        if drone is None:
+            drone = self._drones[system_id] = _Drone(system_id)
+            return drone, True
+        return drone, False
+
+    def heartbeat(
+        self, system_id: int, *, armed: bool, system_status: int, mav_type: int, autopilot: int
+    ) -> bool:
+        """Record a heartbeat; returns True when this drone is new or its link came back."""
+        with self._lock:
+            drone, new = self._get(system_id)
+            came_back = drone.link == "lost"
+            drone.last_heartbeat = self.clock()
+            drone.armed, drone.system_status = armed, system_status
+            drone.mav_type, drone.autopilot = mav_type, autopilot
+            drone.messages += 1
+            drone.link = "ok"
+            return new or came_back
+
+    def attitude(self, system_id: int, roll_rad: float, pitch_rad: float, yaw_rad: float) -> None:
+        if not all(math.isfinite(v) for v in (roll_rad, pitch_rad, yaw_rad)):
+            return  # a NaN from a broken sender must not reach the page as garbage
+        with self._lock:
+            drone, _ = self._get(system_id)
+            drone.attitude = Attitude(
+                roll_deg=math.degrees(roll_rad),
+                pitch_deg=math.degrees(pitch_rad),
+                yaw_deg=math.degrees(yaw_rad),
+            )
+            drone.attitude_time = self.clock()
+            drone.messages += 1
+
+    def other_message(self, system_id: int) -> None:
+        with self._lock:
+            self._get(system_id)[0].messages += 1
+
+    def newly_lost(self) -> list[int]:
+        """Drones whose heartbeat just aged past the timeout (each reported once per outage)."""
+        now = self.clock()
+        lost = []
+        with self._lock:
+            for drone in self._drones.values():
+                stale = drone.last_heartbeat is None or now - drone.last_heartbeat > self.link_timeout_s
+                if stale and drone.link == "ok":
+                    drone.link = "lost"
+                    lost.append(drone.id)
+        return lost
+
+    def live(self, system_id: int) -> DroneLive | None:
+        with self._lock:
+            drone = self._drones.get(system_id)
+            return None if drone is None else self._view(drone, self.clock())
+
+    def all_live(self) -> list[DroneLive]:
+        with self._lock:
+            now = self.clock()
+            return [self._view(d, now) for d in sorted(self._drones.values(), key=lambda d: d.id)]
+
+    @staticmethod
+    def _view(drone: _Drone, now: float) -> DroneLive:
+        return DroneLive(
+            id=drone.id,
+            link=drone.link,
+            heartbeat_age_s=None if drone.last_heartbeat is None else round(now - drone.last_heartbeat, 3),
+            armed=drone.armed,
+            system_status=drone.system_status,
+            mav_type=drone.mav_type,
+            autopilot=drone.autopilot,
+            attitude=drone.attitude,
+            attitude_age_s=None if drone.attitude_time is None else round(now - drone.attitude_time, 3),
+            messages_received=drone.messages,
+        )

@@ -1,0 +1,120 @@
+"""MAVLink from the drones: one UDP socket for all of them, told apart by system id.
+
+The ground station identifies itself as a GCS with system id 254, so QGroundControl (255) can share
+the link, and sends each drone a heartbeat at 1 Hz (drones use it for their link-loss failsafe). A
+malformed packet is counted and dropped; nothing a drone sends can stop the listener.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from drone_agent.errors import StartupError
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
+
+log = logging.getLogger(__name__)
+
+GCS_SYSTEM_ID = 254
+GCS_COMPONENT_ID = mavutil.mavlink.MAV_COMP_ID_MISSIONPLANNER
+HEARTBEAT_INTERVAL_S = 1.0
+
+
+@dataclass
+class ListenerCounters:
+    received: int = 0
+    malformed: int = 0
+    sent: int = 0
+
+
+class MavlinkListener:
+    """Receives on ``connection`` in its own thread and hands each message to ``on_message``."""
+
+    def __init__(self, connection: str, on_message: Callable[[Any], None]) -> None:
+        self.connection = connection
+        self.on_message = on_message
+        self.counters = ListenerCounters()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._conn: Any = None
+        self._addresses: dict[int, tuple[str, int]] = {}
+        self._send_lock = threading.Lock()
+
+    def open(self) -> None:
+        try:
+            self._conn = mavutil.mavlink_connection(
+                self.connection, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID
+            )
+        except OSError as e:
+            raise StartupError(f"cannot listen for MAVLink on {self.connection}: {e.strerror or e}") from e
+        self._conn.mav.robust_parsing = True
+
+    def start(self) -> None:
+        if self._conn is None:
+            self.open()
+        self._thread = threading.Thread(target=self._run, name="mavlink-listener", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        if self._conn is not None:
+            self._conn.close()
+
+    def send_to(self, system_id: int, message: Any) -> bool:
+        """Send one encoded message to the address the drone last spoke from; False if unknown."""
+        address = self._addresses.get(system_id)
+        if address is None or self._conn is None:
+            return False
+        with self._send_lock:
+            try:
+                self._conn.port.sendto(message.pack(self._conn.mav), address)
+            except OSError:
+                return False
+        self.counters.sent += 1
+        return True
+
+    def _heartbeat_all(self) -> None:
+        beat = self._conn.mav.heartbeat_encode(
+            mavutil.mavlink.MAV_TYPE_GCS,
+            mavutil.mavlink.MAV_AUTOPILOT_INVALID,
+            0,
+            0,
+            mavutil.mavlink.MAV_STATE_ACTIVE,
+        )
+        for system_id in list(self._addresses):
+            self.send_to(system_id, beat)
+
+    def _run(self) -> None:
+        next_heartbeat = time.monotonic()
+        while not self._stop.is_set():
+            if time.monotonic() >= next_heartbeat:
+                self._heartbeat_all()
+                next_heartbeat += HEARTBEAT_INTERVAL_S
+            try:
+                msg = self._conn.recv_match(blocking=True, timeout=0.1)
+            except Exception:  # a hostile packet must never end ingest
+                self.counters.malformed += 1
+                log.debug("malformed MAVLink packet dropped", exc_info=True)
+                continue
+            if msg is None:
+                continue
+            if msg.get_type() == "BAD_DATA":
+                self.counters.malformed += 1
+                continue
+            self.counters.received += 1
+            address = getattr(self._conn, "last_address", None)
+            if address is not None and msg.get_srcSystem() != GCS_SYSTEM_ID:
+                self._addresses[msg.get_srcSystem()] = address
+            try:
+                self.on_message(msg)
+            except Exception:
+                log.exception("handling %s failed", msg.get_type())

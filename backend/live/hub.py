@@ -1,0 +1,108 @@
+"""Fan-out of live events to every connected browser.
+
+Each client has its own bounded outbox. Telemetry-like messages carry a coalescing key and replace
+the older message with the same key (latest wins), so a slow client gets fewer updates, never a
+growing backlog. Durable messages (sightings, link events) are kept in order; a client that falls
+so far behind that they overflow is disconnected and re-syncs over REST when it reconnects.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+from collections import OrderedDict, deque
+from dataclasses import dataclass, field
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+Message = dict[str, Any]
+
+
+class ClientTooSlowError(Exception):
+    """The client's durable backlog overflowed; it must reconnect and re-sync."""
+
+
+@dataclass(eq=False)  # identity semantics: outboxes live in a set
+class Outbox:
+    max_durable: int = 1000
+    _coalesced: OrderedDict[str, Message] = field(default_factory=OrderedDict)
+    _durable: deque[Message] = field(default_factory=deque)
+    _ready: asyncio.Event = field(default_factory=asyncio.Event)
+    overflowed: bool = False
+    coalesced_away: int = 0
+
+    def put(self, message: Message, coalesce_key: str | None) -> None:
+        if coalesce_key is None:
+            if len(self._durable) >= self.max_durable:
+                self.overflowed = True
+            else:
+                self._durable.append(message)
+        else:
+            if coalesce_key in self._coalesced:
+                self.coalesced_away += 1
+                del self._coalesced[coalesce_key]
+            self._coalesced[coalesce_key] = message
+        self._ready.set()
+
+    async def get(self) -> Message:
+        while True:
+            if self.overflowed:
+                raise ClientTooSlowError
+            # Durable messages first: an alert must not wait behind telemetry.
+            if self._durable:
+                return self._durable.popleft()
+            if self._coalesced:
+                return self._coalesced.popitem(last=False)[1]
+            self._ready.clear()
+            await self._ready.wait()
+
+    def __len__(self) -> int:
+        return len(self._durable) + len(self._coalesced)
+
+
+class LiveHub:
+    """Publish from any thread; clients consume on the event loop that ``bind`` was given."""
+
+    def __init__(self) -> None:
+        self._clients: set[Outbox] = set()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._lock = threading.Lock()
+
+    def bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+
+    def connect(self) -> Outbox:
+        outbox = Outbox()
+        with self._lock:
+            self._clients.add(outbox)
+        return outbox
+
+    def disconnect(self, outbox: Outbox) -> None:
+        with self._lock:
+            self._clients.discard(outbox)
+
+    @property
+    def client_count(self) -> int:
+        return len(self._clients)
+
+    def publish(self, message: Message, coalesce_key: str | None = None) -> None:
+        """Thread-safe. Hands the message to the event loop; never blocks the caller."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is loop:
+            self._deliver(message, coalesce_key)
+        else:
+            loop.call_soon_threadsafe(self._deliver, message, coalesce_key)
+
+    def _deliver(self, message: Message, coalesce_key: str | None) -> None:
+        with self._lock:
+            clients = list(self._clients)
+        for outbox in clients:
+            outbox.put(message, coalesce_key)

@@ -1,0 +1,37 @@
+"""Child processes that never outlive their parent."""
+
+from __future__ import annotations
+
+import ctypes
+import signal
+import subprocess
+import sys
+from collections.abc import Sequence
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    # Linux only: if the parent is killed (even with SIGKILL), the child gets SIGTERM.
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def spawn_child(args: Sequence[str]) -> subprocess.Popen[bytes]:
+    preexec = _die_with_parent if sys.platform.startswith("linux") else None
+    return subprocess.Popen(list(args), preexec_fn=preexec)
+
+
+def stop_child(child: subprocess.Popen[bytes], timeout_s: float = 5.0) -> int:
+    """SIGTERM, then SIGKILL if it does not stop in time; returns its exit status."""
+    if child.poll() is None:
+        child.terminate()
+        try:
+            child.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait(timeout_s)
+    return child.returncode

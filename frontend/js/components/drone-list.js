@@ -1,0 +1,24 @@
+// All drones heard by the ground station, one card each, in system-id order.
+import "./drone-card.js";
+
+export class DroneList extends HTMLElement {
+  update(drones, nowMs = Date.now()) {
+    if (drones.size === 0) {
+      if (!this.querySelector(".empty")) this.innerHTML = `<p class="empty">No drone heard yet.</p>`;
+      return;
+    }
+    this.querySelector(".empty")?.remove();
+    const ids = [...drones.keys()].sort((a, b) => a - b);
+    for (const id of ids) {
+      let card = this.querySelector(`sl-drone-card[data-drone-id="${id}"]`);
+      if (!card) {
+        card = document.createElement("sl-drone-card");
+        card.dataset.droneId = id;
+        this.append(card);
+      }
+      card.update(drones.get(id), nowMs);
+    }
+  }
+}
+
+customElements.define("sl-drone-list", DroneList);

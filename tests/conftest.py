@@ -1,0 +1,127 @@
+"""Shared test helpers: free ports, real processes that are always cleaned up, the shared data folder."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def shared_data_dir() -> Path:
+    """``../shared/data`` beside the repository, or ``SEARCHLIGHT_DATA_DIR``."""
+    return Path(os.environ.get("SEARCHLIGHT_DATA_DIR", REPO_ROOT.parent / "shared" / "data"))
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_udp_port() -> int:
+    return free_port(socket.SOCK_DGRAM)
+
+
+@dataclass
+class Proc:
+    """A real ``searchlight`` process; stderr goes to a file so a failure can show it."""
+
+    args: list[str]
+    log_path: Path
+    popen: subprocess.Popen[bytes] = field(init=False)
+
+    def start(self, env: dict[str, str] | None = None) -> Proc:
+        self._log = self.log_path.open("wb")
+        self.popen = subprocess.Popen(
+            [sys.executable, "-m", "drone_agent", *self.args],
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, **(env or {})},
+            cwd=self.log_path.parent,
+        )
+        return self
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        if self.popen.poll() is None:
+            self.popen.terminate()
+            try:
+                self.popen.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(timeout_s)
+        self._log.close()
+        return self.popen.returncode
+
+
+class ProcessGroup:
+    def __init__(self, tmp_path: Path) -> None:
+        self.tmp_path = tmp_path
+        self.procs: list[Proc] = []
+
+    def start(self, name: str, *args: str, env: dict[str, str] | None = None) -> Proc:
+        proc = Proc(list(args), self.tmp_path / f"{name}.log").start(env)
+        self.procs.append(proc)
+        return proc
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.procs):
+            proc.stop()
+
+
+@pytest.fixture
+def processes(tmp_path: Path) -> Iterator[ProcessGroup]:
+    group = ProcessGroup(tmp_path)
+    try:
+        yield group
+    finally:
+        group.stop_all()
+
+
+def wait_http(url: str, proc: Proc, timeout_s: float = 30.0) -> None:
+    """Poll until ``url`` answers; fail with the process's log if it died or never answered."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.popen.poll() is not None:
+            pytest.fail(f"process exited with {proc.popen.returncode}:\n{proc.log()}")
+        try:
+            if httpx.get(url, timeout=1.0).status_code < 500:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    pytest.fail(f"{url} did not answer within {timeout_s} s:\n{proc.log()}")
+
+
+@dataclass
+class Gcs:
+    proc: Proc
+    url: str
+    mavlink_port: int
+
+
+@pytest.fixture
+def gcs(processes: ProcessGroup, tmp_path: Path) -> Gcs:
+    port, mav_port = free_port(), free_udp_port()
+    proc = processes.start(
+        "gcs",
+        "gcs",
+        "--port", str(port),
+        "--data-dir", str(tmp_path / "data"),
+        "--mavlink", f"udpin:127.0.0.1:{mav_port}",
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    wait_http(f"{url}/api/drones", proc)
+    return Gcs(proc, url, mav_port)
