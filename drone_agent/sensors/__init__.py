@@ -1,0 +1,1 @@
+"""Sensor drivers (Raspberry Pi hardware) behind the small interfaces in :mod:`drone_agent.sensors.base`."""
