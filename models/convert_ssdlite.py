@@ -179,7 +179,9 @@ def main() -> None:
         )
         enc_tf, logit_tf, scores_tf, det_boxes, det_scores, det_classes, num = tf_out
         enc_o, logit_o = onnx_sess.run(None, {"image": rgb[None].astype(np.float32)})
-        worst_raw = max(worst_raw, float(np.abs(enc_o - enc_tf).max()), float(np.abs(logit_o - logit_tf).max()))
+        worst_raw = max(
+            worst_raw, float(np.abs(enc_o - enc_tf).max()), float(np.abs(logit_o - logit_tf).max())
+        )
         # The numpy decoder must reproduce TF's decoded boxes for the boxes TF kept.
         # TF clips the decoded boxes to the image window before NMS.
         decoded = np.clip(decode_boxes(enc_tf[0], anchors_np), 0.0, 1.0)

@@ -28,8 +28,21 @@ sys.path.insert(0, str(ROOT))
 FP32 = ROOT / "models/ssdlite_mobilenet_v2_person.onnx"
 INT8 = ROOT / "models/ssdlite_mobilenet_v2_person_int8.onnx"
 MANIFEST = ROOT / "models/ssdlite_mobilenet_v2_person.json"
-SKIMAGE_RGB = ["astronaut", "chelsea", "coffee", "rocket", "retina", "immunohistochemistry", "hubble_deep_field",
-               "colorwheel", "logo", "motorcycle_left", "stereo_motorcycle", "cell", "camera"]
+SKIMAGE_RGB = [
+    "astronaut",
+    "chelsea",
+    "coffee",
+    "rocket",
+    "retina",
+    "immunohistochemistry",
+    "hubble_deep_field",
+    "colorwheel",
+    "logo",
+    "motorcycle_left",
+    "stereo_motorcycle",
+    "cell",
+    "camera",
+]
 
 
 def to_input(bgr: np.ndarray) -> np.ndarray:
@@ -143,10 +156,10 @@ def main() -> None:
     manifest["int8"] = {
         "file": INT8.name,
         "sha256": sha256_file(INT8),
-        "quantisation": "onnxruntime.quantization.quantize_static, QDQ, per-channel, weights int8 (symmetric), "
-        "activations uint8, MinMax calibration",
-        "calibration": f"{len(calib)} inputs: scikit-image's RGB photos, and whole frames plus 320 px tiles of "
-        "the even-numbered aerial_dev images",
+        "quantisation": "onnxruntime.quantization.quantize_static, QDQ, per-channel, weights int8 "
+        "(symmetric), activations uint8, MinMax calibration",
+        "calibration": f"{len(calib)} inputs: scikit-image's RGB photos, and whole frames plus 320 px "
+        "tiles of the even-numbered aerial_dev images",
         "drift_vs_fp32": drift,
     }
     MANIFEST.write_text(json.dumps(manifest, indent=2) + "\n")

@@ -37,11 +37,22 @@ def parse_tiles(text: str) -> tuple[int, int] | None:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="folder with labels.json (or a COCO JSON)")
     parser.add_argument("--detector", default="ssdlite", help="detector name (default: ssdlite)")
-    parser.add_argument("--tiles", type=parse_tiles, default=None, metavar="SIZE[xOVERLAP]",
-                        help="tiled inference, e.g. 320x64 (default: whole frame only)")
-    parser.add_argument("--no-whole-frame", action="store_true", help="with --tiles, skip the whole-frame pass")
-    parser.add_argument("--threshold", type=float, default=0.5, help="score for precision/recall (default 0.5)")
-    parser.add_argument("--min-score", type=float, default=0.05, help="lowest score kept for AP (default 0.05)")
+    parser.add_argument(
+        "--tiles",
+        type=parse_tiles,
+        default=None,
+        metavar="SIZE[xOVERLAP]",
+        help="tiled inference, e.g. 320x64 (default: whole frame only)",
+    )
+    parser.add_argument(
+        "--no-whole-frame", action="store_true", help="with --tiles, skip the whole-frame pass"
+    )
+    parser.add_argument(
+        "--threshold", type=float, default=0.5, help="score for precision/recall (default 0.5)"
+    )
+    parser.add_argument(
+        "--min-score", type=float, default=0.05, help="lowest score kept for AP (default 0.05)"
+    )
     parser.add_argument("--threads", type=int, default=1, help="inference threads (default 1)")
     parser.add_argument("--limit", type=int, default=0, help="only the first N images")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -75,9 +86,10 @@ def evaluate_detector(
     found: list[ScoredBoxes] = []
     total_s = 0.0
     for im in images:
-        frame = cv2.imread(str(im.file))
-        if frame is None:
+        img = cv2.imread(str(im.file))
+        if img is None:
             raise StartupError(f"cannot read image {im.file}")
+        frame = np.asarray(img, dtype=np.uint8)
         t0 = time.perf_counter()
         dets = det.detect(frame)
         total_s += time.perf_counter() - t0
@@ -95,7 +107,9 @@ def evaluate_detector(
 
     return {
         "detector": det.name,
-        "tiles": None if tiles is None else {"size": tiles[0], "overlap": tiles[1], "whole_frame": whole_frame},
+        "tiles": None
+        if tiles is None
+        else {"size": tiles[0], "overlap": tiles[1], "whole_frame": whole_frame},
         "ap50": r(rep.ap50),
         "precision": r(rep.precision),
         "recall": r(rep.recall),
@@ -128,7 +142,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"detector {res['detector']}: {res['images']} images, {res['persons']} persons")
     ap = "n/a" if res["ap50"] is None else f"{res['ap50']:.3f}"
-    print(f"  AP50 {ap}   precision {res['precision']:.3f}   recall {res['recall']:.3f}  (score >= {res['threshold']})")
+    print(
+        f"  AP50 {ap}   precision {res['precision']:.3f}   recall {res['recall']:.3f}"
+        f"  (score >= {res['threshold']})"
+    )
     for k, v in res["ap50_by_height"].items():
         n = res["persons_by_height"][k]
         print(f"  AP50 height {k:>6} px: {'n/a' if v is None else f'{v:.3f}'}  ({n} persons)")

@@ -44,7 +44,7 @@ class ScoredBoxes:
 
 
 def load_dataset(folder: Path) -> list[LabelledImage]:
-    """Read ``labels.json`` (Searchlight's format) or a COCO JSON file in ``folder`` (or ``folder`` itself)."""
+    """Read ``labels.json`` (Searchlight's format) or a COCO JSON file (``folder`` itself, or in it)."""
     path = folder if folder.is_file() else folder / "labels.json"
     if not path.is_file():
         cands = sorted(folder.glob("*.json")) if folder.is_dir() else []
@@ -115,7 +115,9 @@ def match(
     are "ignore" regions, and so are detections matched to them or, unmatched, outside the range."""
     lo, hi = height_range or (-np.inf, np.inf)
     recs = [
-        (float(s), k, j) for k, d in enumerate(detections) for j, s in enumerate(np.asarray(d.scores).reshape(-1))
+        (float(s), k, j)
+        for k, d in enumerate(detections)
+        for j, s in enumerate(np.asarray(d.scores).reshape(-1))
     ]
     recs.sort(key=lambda r: -r[0])
     used = [np.zeros(len(t), bool) for t in truths]
@@ -126,7 +128,10 @@ def match(
         g = (h < lo) | (h >= hi)
         ign_gt.append(g)
         n_pos += int((~g).sum())
-    ious = [iou_matrix(d.boxes, t) if len(t) else np.zeros((len(d.boxes), 0)) for d, t in zip(detections, truths, strict=True)]
+    ious = [
+        iou_matrix(d.boxes, t) if len(t) else np.zeros((len(d.boxes), 0))
+        for d, t in zip(detections, truths, strict=True)
+    ]
     tp = np.zeros(len(recs), bool)
     ignored = np.zeros(len(recs), bool)
     for r, (_, k, j) in enumerate(recs):

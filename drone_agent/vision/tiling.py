@@ -122,7 +122,9 @@ class TiledDetector(Detector):
                     or (x2 < w and d.x2 >= (x2 - x1) - b)
                     or (y2 < h and d.y2 >= (y2 - y1) - b)
                 )
-                dets.append(Detection(d.x1 + x1, d.y1 + y1, d.x2 + x1, d.y2 + y1, d.score, d.label, self.name))
+                dets.append(
+                    Detection(d.x1 + x1, d.y1 + y1, d.x2 + x1, d.y2 + y1, d.score, d.label, self.name)
+                )
                 cut.append(bool(is_cut))
         if self.cfg.whole_frame:
             for d in self.inner.detect(frame_bgr):

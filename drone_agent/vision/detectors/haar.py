@@ -52,7 +52,7 @@ class HaarDetector(Detector):
                 "this OpenCV build has no CascadeClassifier (OpenCV 5 moved it to the contrib package); "
                 "install opencv-contrib-python-headless"
             )
-        path = Path(cv2.data.haarcascades) / CASCADES[cfg.cascade]
+        path = Path(cv2.__file__).parent / "data" / CASCADES[cfg.cascade]  # cv2.data.haarcascades
         if not path.is_file():
             raise StartupError(f"cascade file not found: {path}")
         self.cascade = cv2.CascadeClassifier(str(path))
@@ -88,7 +88,11 @@ class HaarDetector(Detector):
             ok = scores >= self.cfg.threshold
             xyxy, scores = xyxy[ok], scores[ok]
             keep = nms(xyxy, scores, self.cfg.nms_iou)
-            return [Detection(*map(float, xyxy[i]), score=float(scores[i]), detector=self.name) for i in keep]
+            out = []
+            for i in keep:
+                x1, y1, x2, y2 = (float(v) for v in xyxy[i])
+                out.append(Detection(x1, y1, x2, y2, float(scores[i]), detector=self.name))
+            return out
 
 
 def create_haar(cfg: HaarConfig, name: str = "haar") -> HaarDetector:

@@ -52,7 +52,7 @@ class HogDetector(Detector):
         self.name = name
         self.threads = cfg.threads
         self.hog = cv2.HOGDescriptor()
-        self.hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+        self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), np.float32))
         if cfg.warm_up:
             self.warm_up()
 
@@ -76,7 +76,11 @@ class HogDetector(Detector):
             ok = scores >= self.cfg.threshold
             xyxy, scores = xyxy[ok], scores[ok]
             keep = nms(xyxy, scores, self.cfg.nms_iou)
-            return [Detection(*map(float, xyxy[i]), score=float(scores[i]), detector=self.name) for i in keep]
+            out = []
+            for i in keep:
+                x1, y1, x2, y2 = (float(v) for v in xyxy[i])
+                out.append(Detection(x1, y1, x2, y2, float(scores[i]), detector=self.name))
+            return out
 
 
 def create_hog(cfg: HogConfig, name: str = "hog") -> HogDetector:

@@ -24,10 +24,12 @@ def iou_matrix(a: FloatArray, b: FloatArray) -> npt.NDArray[np.float64]:
     return out
 
 
-def nms(boxes: FloatArray, scores: FloatArray, iou_threshold: float, max_out: int = 100) -> npt.NDArray[np.intp]:
+def nms(
+    boxes: FloatArray, scores: FloatArray, iou_threshold: float, max_out: int = 100
+) -> npt.NDArray[np.intp]:
     """Indices of the boxes kept, best score first (the same greedy rule as TensorFlow's NMS)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    order = np.argsort(-np.asarray(scores), kind="stable")
+    order = np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")
     keep: list[int] = []
     while order.size and len(keep) < max_out:
         i = int(order[0])

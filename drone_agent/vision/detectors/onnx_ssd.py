@@ -32,7 +32,9 @@ class OnnxSsdDetector(SsdDetector):
         if cfg.warm_up:
             self.warm_up()
 
-    def _infer(self, batch: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    def _infer(
+        self, batch: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         enc, logits = self.session.run(["box_encodings", "class_logits"], {self._input: batch})
         return np.asarray(enc), np.asarray(logits)
 

@@ -35,11 +35,16 @@ class OpenCvSsdDetector(SsdDetector):
         if cfg.warm_up:
             self.warm_up()
 
-    def _infer(self, batch: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    def _infer(
+        self, batch: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         self.net.setInput(np.ascontiguousarray(batch), "image")
         enc, logits = self.net.forward(["box_encodings", "class_logits"])
         n = batch.shape[0]
-        return np.asarray(enc).reshape(n, -1, 4), np.asarray(logits).reshape(n, -1, 2)
+        return (
+            np.asarray(enc, dtype=np.float32).reshape(n, -1, 4),
+            np.asarray(logits, dtype=np.float32).reshape(n, -1, 2),
+        )
 
 
 def create_ssdlite_opencv(cfg: SsdliteConfig, name: str = "ssdlite-opencv") -> OpenCvSsdDetector:

@@ -85,7 +85,9 @@ def resolve_model(cfg: SsdliteConfig) -> SsdModelInfo:
     )
     anchors = ssd_anchors(spec)
     if anchors.shape[0] != a["count"]:
-        raise StartupError(f"{manifest_path}: anchors give {anchors.shape[0]} boxes, manifest says {a['count']}")
+        raise StartupError(
+            f"{manifest_path}: anchors give {anchors.shape[0]} boxes, manifest says {a['count']}"
+        )
     shape = manifest["input"]["shape"]
     return SsdModelInfo(path=path, input_size=(shape[1], shape[2]), anchors=anchors, manifest=manifest)
 
@@ -100,7 +102,9 @@ class SsdDetector(Detector):
         self.name = name
         self.threads = cfg.threads
 
-    def _infer(self, batch: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    def _infer(
+        self, batch: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         """(N x H x W x 3 RGB float 0..255) → (box encodings N x K x 4, class logits N x K x 2)."""
         raise NotImplementedError
 
@@ -148,6 +152,4 @@ class SsdDetector(Detector):
         with self.timer.stage("infer"):
             enc, logits = self._infer(batch)
         with self.timer.stage("postprocess"):
-            return [
-                self.postprocess(enc[i], logits[i], f.shape[:2]) for i, f in enumerate(frames_bgr)
-            ]
+            return [self.postprocess(enc[i], logits[i], f.shape[:2]) for i, f in enumerate(frames_bgr)]

@@ -1,0 +1,86 @@
+"""Tiling: the grid covers the frame, and one person seen by two tiles comes out once."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from drone_agent.vision.detectors.base import Detection, Detector, Frame
+from drone_agent.vision.tiling import TiledDetector, tile_grid, tile_starts
+
+
+@given(st.integers(32, 2000), st.integers(32, 400), st.integers(0, 31))
+def test_tiles_cover_the_axis_with_the_overlap(length: int, tile: int, overlap: int) -> None:
+    starts = tile_starts(length, tile, overlap)
+    assert starts[0] == 0
+    assert min(starts[-1] + tile, length) == length
+    for a, b in itertools.pairwise(starts):
+        assert b - a <= tile - overlap  # neighbours overlap by at least `overlap`
+
+
+def test_grid_for_720p() -> None:
+    grid = tile_grid(720, 1280, 320, 64)
+    assert len(grid) == 5 * 3
+    assert all(x2 - x1 == 320 and y2 - y1 == 320 for x1, y1, x2, y2 in grid)
+
+
+class FakeDetector(Detector):
+    """Sees one person at fixed frame coordinates, clipped to whatever crop it is given."""
+
+    name = "fake"
+
+    def __init__(self, person: tuple[float, float, float, float]) -> None:
+        super().__init__()
+        self.person = person
+
+    def detect(self, frame_bgr: Frame) -> list[Detection]:
+        # The crop's origin is read back from the coordinates painted into its top-left pixel.
+        h, w = frame_bgr.shape[:2]
+        v = int(frame_bgr[0, 0, 0]) | int(frame_bgr[0, 0, 1]) << 8 | int(frame_bgr[0, 0, 2]) << 16
+        x0, y0 = v % 2048, v // 2048
+        px1, py1, px2, py2 = self.person
+        x1, y1, x2, y2 = max(px1 - x0, 0), max(py1 - y0, 0), min(px2 - x0, w), min(py2 - y0, h)
+        if x2 - x1 < 4 or y2 - y1 < 4:
+            return []
+        visible = (x2 - x1) * (y2 - y1) / ((px2 - px1) * (py2 - py1))
+        return [Detection(x1, y1, x2, y2, 0.5 + 0.4 * visible, detector=self.name)]
+
+
+def marked_frame(h: int, w: int) -> Frame:
+    """Each pixel holds x + 2048 y in its three bytes, so a crop knows where it came from."""
+    ys, xs = np.mgrid[0:h, 0:w]
+    v = (xs + 2048 * ys).astype(np.uint32)
+    return np.stack([v & 255, (v >> 8) & 255, (v >> 16) & 255], axis=-1).astype(np.uint8)
+
+
+@pytest.mark.parametrize("whole_frame", [False, True])
+def test_person_on_a_tile_border_is_reported_once(whole_frame: bool) -> None:
+    h, w = 720, 1280
+    grid = tile_grid(h, w, 320, 64)
+    x_edge = grid[0][2]  # right edge of the first tile, inside the second one
+    person = (x_edge - 20.0, 100.0, x_edge + 20.0, 180.0)  # 40x80, cut by the first tile's edge
+    fake = FakeDetector(person)
+    frame = marked_frame(h, w)
+    tiled = TiledDetector(fake, tile=320, overlap=64, whole_frame=whole_frame)
+    dets = tiled.detect(frame)
+    assert len(dets) == 1, dets
+    d = dets[0]
+    assert (d.x1, d.y1, d.x2, d.y2) == person
+    assert d.detector == "fake-tiled320"
+
+
+def test_two_people_side_by_side_stay_two() -> None:
+    class Two(Detector):
+        name = "two"
+
+        def detect(self, frame_bgr: Frame) -> list[Detection]:
+            return [Detection(10, 10, 20, 40, 0.9), Detection(22, 10, 32, 40, 0.8)]
+
+    dets = TiledDetector(Two(), tile=320, overlap=64, whole_frame=False).detect(
+        np.zeros((300, 300, 3), np.uint8)
+    )
+    assert len(dets) == 2
