@@ -143,11 +143,14 @@ class FilterSettings:
     accelerometer then sees thrust plus drag rather than gravity (its x/y read near zero), so above
     this estimated tilt the time constant stretches toward ``maneuver_tau_s`` (fully at twice the
     tilt). Near level, in hover, the accelerometer is a good gravity reference and ``tau_s`` applies.
+    maneuver_rate_rps: likewise while rotating faster than this (fully at twice the rate): the
+    vehicle is manoeuvring and its accelerometer is no gravity reference.
     """
 
     tau_s: float = 2.0
     maneuver_tilt_rad: float = math.radians(4.0)
     maneuver_tau_s: float = 30.0
+    maneuver_rate_rps: float = math.radians(20.0)
     accel_lpf_hz: float = 5.0
     accel_gate_g: tuple[float, float] = (0.85, 1.15)
     method: str = "atan2"
@@ -179,6 +182,7 @@ class ComplementaryFilter:
         return self._last_tilt if self.accel_used else None
 
     _last_tilt: tuple[float, float] = (0.0, 0.0)
+    _last_rate: Vec3 = (0.0, 0.0, 0.0)
 
     def effective_tau_s(self) -> float:
         """The time constant for the current estimated tilt (see :class:`FilterSettings`)."""
@@ -188,12 +192,16 @@ class ComplementaryFilter:
             return self.tau_s
         tilt = math.acos(max(-1.0, min(1.0, math.cos(self.roll_rad) * math.cos(self.pitch_rad))))
         w = max(0.0, min(1.0, (tilt - gate) / gate))
+        if s.maneuver_rate_rps > 0.0:
+            rate = math.hypot(self._last_rate[0], self._last_rate[1])
+            w = max(w, min(1.0, max(0.0, (rate - s.maneuver_rate_rps) / s.maneuver_rate_rps)))
         return self.tau_s + w * (s.maneuver_tau_s - self.tau_s)
 
     def update(self, rate_body_rps: Vec3, accel_mps2: Vec3, dt_s: float) -> Attitude:
         """One step: body rates (rad/s, bias removed), specific force (m/s², FRD), ``dt_s`` seconds."""
         dt = _clamp(dt_s, 0.0, 1.0)
         rate = _clamp3(rate_body_rps, GYRO_LIMIT_RPS)
+        self._last_rate = rate
         accel = _clamp3(accel_mps2, ACCEL_LIMIT_MPS2)
         dphi, dth, dpsi = euler_rates(self.roll_rad, self.pitch_rad, rate)
         roll_g = self.roll_rad + dphi * dt

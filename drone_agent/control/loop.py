@@ -18,13 +18,15 @@ failures → disarm; sonar invalid → hold the collective and warn.
 from __future__ import annotations
 
 import math
+import queue
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
+from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
-from typing import Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -60,8 +62,8 @@ class FlightConfig:
     rate_hz: float = 250.0
     filter: FilterSettings = field(default_factory=FilterSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
-    roll_angle_p: float = 7.0
-    pitch_angle_p: float = 7.0
+    roll_angle_p: float = 6.0
+    pitch_angle_p: float = 6.0
     roll_rate: PidGains = field(default_factory=lambda: PidGains(0.135, 0.135, 0.0036, i_limit=0.3))
     pitch_rate: PidGains = field(default_factory=lambda: PidGains(0.135, 0.135, 0.0036, i_limit=0.3))
     yaw_rate: PidGains = field(default_factory=lambda: PidGains(0.9, 0.09, 0.0, i_limit=0.3, out_limit=0.5))
@@ -109,6 +111,9 @@ GAIN_FIELDS: dict[str, tuple[str, str | None]] = {
     "hover_throttle": ("hover_throttle", None),
     "filter_tau_s": ("filter", "tau_s"),
 }
+
+
+_T = TypeVar("_T")
 
 
 class FlightMode(StrEnum):
@@ -208,6 +213,7 @@ class FlightLoop:
         self._link_seen_s: float | None = None
         self._link_lost = False
         self._pending_gains: dict[str, float] = {}
+        self._calls: queue.SimpleQueue[tuple[Callable[[], Any], Future[Any]]] = queue.SimpleQueue()
         self._step: _StepTest | None = None
         # Setpoints (pilot / mission).
         self.sp_roll_rad = 0.0
@@ -226,6 +232,29 @@ class FlightLoop:
         ev = FlightEvent(self.time_s, severity, text)
         self.events.append(ev)
         self._recent.append(ev)
+
+    def call_soon(self, fn: Callable[[], _T]) -> Future[_T]:
+        """Run ``fn`` on the loop's own thread at the start of the next tick; thread-safe.
+
+        Other threads (the ground link) use this for arm, disarm, gains and step tests, so every
+        change happens between two control steps and never races one.
+        """
+        future: Future[_T] = Future()
+        self._calls.put((fn, future))
+        return future
+
+    def _run_calls(self) -> None:
+        while True:
+            try:
+                fn, future = self._calls.get_nowait()
+            except queue.Empty:
+                return
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(fn())
+            except Exception as e:  # handed back to the caller, never raised in the loop
+                future.set_exception(e)
 
     def drain_events(self) -> list[FlightEvent]:
         out = list(self.events)
@@ -353,6 +382,7 @@ class FlightLoop:
         dt = max(0.0, min(0.05, dt))
         self._last_tick_s = now_s
         self.time_s = now_s
+        self._run_calls()
         self._apply_pending_gains()
 
         try:

@@ -122,6 +122,9 @@ class QuadSim:
         self.gust_torque = np.zeros(3)
         self.external_torque = np.zeros(3)
         self.on_ground = True
+        # Slope of the ground the vehicle stands on (rad): it rests at this attitude.
+        self.ground_roll_rad = 0.0
+        self.ground_pitch_rad = 0.0
         self.vib_phase = self.rng.uniform(0.0, 2 * math.pi, 4)
         dirs = self.rng.normal(size=(4, 3))
         self.vib_dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -192,7 +195,7 @@ class QuadSim:
             if total * rot[2, 2] < weight:
                 self.on_ground = True
                 _, _, yaw = euler_from_matrix(rot)
-                self.quat = quat_from_euler(0.0, 0.0, yaw)
+                self.quat = quat_from_euler(self.ground_roll_rad, self.ground_pitch_rad, yaw)
                 self.omega = np.zeros(3)
                 self.vel = np.zeros(3)
                 acc = np.zeros(3)
