@@ -23,7 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "gcs": ("backend.cli", "run the ground station (web app, MAVLink listener, database)"),
     "bench": ("drone_agent.commands.bench", "benchmarks that print their figures as JSON"),
     "eval": ("drone_agent.commands.eval", "measure a person detector on a labelled folder of images"),
-    "models": ("drone_agent.commands.models", "fetch models that are not shipped (the paper's MobileNet-SSD)"),
+    "models": ("drone_agent.commands.models", "models that are not shipped: fetch the paper's MobileNet-SSD"),
 }
 
 
