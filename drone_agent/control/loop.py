@@ -76,6 +76,8 @@ class FlightConfig:
     max_climb_mps: float = 1.0
     alt_smoothing_s: float = 0.3
     takeoff_alt_m: float = 1.5
+    # The sonar reads to 4 m; higher flight needs another height source (see ``correct_height``).
+    max_altitude_m: float = 3.5
     land_descent_mps: float = 0.5
     arm_max_tilt_rad: float = math.radians(10.0)
     failsafe_tilt_rad: float = math.radians(60.0)
@@ -315,7 +317,13 @@ class FlightLoop:
         if yaw_rate_rps is not None and math.isfinite(yaw_rate_rps):
             self.sp_yaw_rate_rps = max(-1.5, min(1.5, yaw_rate_rps))
         if altitude_m is not None and math.isfinite(altitude_m):
-            self.sp_alt_m = max(0.0, min(3.5, altitude_m))
+            self.sp_alt_m = max(0.0, min(self.config.max_altitude_m, altitude_m))
+
+    def correct_height(self, height_m: float, now_s: float) -> None:
+        """Fuse a height above ground (m, vertical) measured at ``now_s`` by another source than the
+        sonar (laser rangefinder, barometer): the same correction step as a sonar reading."""
+        if math.isfinite(height_m) and height_m >= 0.0:
+            self.alt_est.correct(height_m, now_s)
 
     def set_gain(self, name: str, value: float) -> None:
         """Change a gain by name (see ``GAIN_FIELDS``); applied bumplessly at the next tick."""
