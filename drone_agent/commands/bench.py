@@ -7,7 +7,9 @@ import importlib
 
 # name -> (module, help). Each module exposes ``configure(parser)`` and ``run(args) -> int`` and keeps
 # its heavy imports inside ``run`` so that listing the benchmarks stays cheap.
-BENCHMARKS: dict[str, tuple[str, str]] = {}
+BENCHMARKS: dict[str, tuple[str, str]] = {
+    "detector": ("drone_agent.vision.bench", "person detectors and the vision pipeline: frames/s, memory"),
+}
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -235,6 +235,19 @@ class SharedResult:
         return None
 
 
+def peak_rss_kb() -> float:
+    """This process's peak resident memory. /proc's VmHWM is per address space; ru_maxrss is not
+    reset by exec on Linux, so a spawned child would report its parent's peak."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
 @dataclass
 class _Captured:
     frame_id: int
@@ -333,7 +346,7 @@ def _vision_main(
                     "detected": counts["detected"],
                     "dropped_encode": det_slot.dropped,
                     "published": counts["published"],
-                    "peak_rss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                    "peak_rss_kb": peak_rss_kb(),
                     "publish_time": time.time(),
                 },
                 det.name,
