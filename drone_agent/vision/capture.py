@@ -178,11 +178,13 @@ class RenderSource(FrameSource):
     fps: float | None = 30.0
     frames: int | None = None
     """Stop after this many frames (None: forever)."""
+    free_running: bool = False
+    """Without ``fps``: render as fast as possible without waiting for the detector (a stress test)."""
     _i: int = field(default=0, init=False, repr=False)
     _t_next: float = field(default=0.0, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.live = self.fps is not None
+        self.live = self.fps is not None or self.free_running
 
     def open(self) -> None:
         self._t_next = time.monotonic()
