@@ -9,9 +9,14 @@ from pathlib import Path
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
+from backend.auth.routes import router as auth_router
 from backend.drones.routes import router as drones_router
 from backend.errors import install_error_handlers
+from backend.flights.routes import router as flights_router
+from backend.ingest.agent_stream import router as agent_router
 from backend.live.routes import router as live_router
+from backend.params.routes import router as params_router
+from backend.sightings.routes import router as sightings_router
 from backend.station import GroundStation
 
 BUNDLED_FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
@@ -31,8 +36,16 @@ def create_app(station: GroundStation) -> FastAPI:
     app = FastAPI(title="Searchlight ground station", version="0.1.0", lifespan=lifespan)
     app.state.station = station
     install_error_handlers(app)
-    app.include_router(drones_router)
-    app.include_router(live_router)
+    for router in (
+        auth_router,
+        drones_router,
+        params_router,
+        flights_router,
+        sightings_router,
+        live_router,
+        agent_router,
+    ):
+        app.include_router(router)
     frontend = station.settings.frontend_dir or BUNDLED_FRONTEND
     if frontend.is_dir():
         app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")

@@ -31,3 +31,27 @@ def install_error_handlers(app: FastAPI) -> None:
         where = ".".join(str(p) for p in first.get("loc", ()))
         message = f"{where}: {first.get('msg', 'invalid request')}" if where else "invalid request"
         return JSONResponse({"message": message, "errors": jsonable_encoder(exc.errors())}, status_code=422)
+
+
+class UnauthorizedError(ApiError):
+    status_code = 401
+
+
+class ForbiddenError(ApiError):
+    status_code = 403
+
+
+class ConflictError(ApiError):
+    status_code = 409
+
+
+class RefusedError(ApiError):
+    """The drone answered and said no; ``message`` is its reason."""
+
+    status_code = 422
+
+
+class DroneTimeoutError(ApiError):
+    """The drone did not answer in time."""
+
+    status_code = 504

@@ -26,6 +26,23 @@ class GcsSettings(LayeredSettings):
     mavlink: str = Field("udpin:0.0.0.0:14550", description="where MAVLink from the drones arrives")
     link_timeout_s: float = Field(3.0, gt=0, le=60, description="heartbeat age after which a link is lost")
     frontend_dir: Path | None = Field(None, description="serve the browser app from here (default: bundled)")
+    telemetry_sample_interval_s: float = Field(
+        0.2, gt=0, le=60, description="one stored telemetry sample per drone per this interval"
+    )
+    telemetry_retention_days: float = Field(
+        30.0, gt=0, description="telemetry samples older than this are deleted (flights and sightings stay)"
+    )
+    param_timeout_s: float = Field(1.0, gt=0, le=10, description="wait for a drone's answer per attempt")
+    param_retries: int = Field(2, ge=0, le=10, description="resends of a parameter or command")
+    camera_hfov_deg: float = Field(62.2, gt=1, lt=179, description="horizontal field of view (Pi camera v2)")
+    camera_vfov_deg: float = Field(48.8, gt=1, lt=179, description="vertical field of view")
+    position_sigma_m: float = Field(
+        3.0, ge=0, description="1-sigma horizontal error of the drone's own position (GPS)"
+    )
+    allowed_origins: list[str] = Field(
+        default_factory=list, description="extra browser origins allowed on the WebSockets"
+    )
+    session_hours: float = Field(12.0, gt=0, le=24 * 30, description="how long a login lasts")
 
     @field_validator("mavlink")
     @classmethod
@@ -33,6 +50,11 @@ class GcsSettings(LayeredSettings):
         if not value.startswith(("udpin:", "udp:")):
             raise ValueError("the ground station listens for MAVLink: use udpin:HOST:PORT")
         return value
+
+    @property
+    def flight_log_dir(self) -> Path:
+        """Raw MAVLink of each flight (``.tlog``), kept beside the SQLite database."""
+        return self.data_dir / "flights"
 
     def resolved_database_url(self) -> str:
         if self.database_url:

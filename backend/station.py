@@ -9,42 +9,91 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from dataclasses import dataclass
 
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
 from backend.drones.state import DroneRegistry
+from backend.flights import service as flights_service
+from backend.flights.recorder import FlightRecorder
 from backend.ingest.mavlink_listener import MavlinkListener
 from backend.ingest.telemetry import TelemetryIngest
 from backend.live.hub import LiveHub
+from backend.params.bridge import ParamBridge
 from backend.settings import GcsSettings
+from backend.sightings.service import DEFAULT_FRAME_SIZE, Geolocator
 
 log = logging.getLogger(__name__)
 
+
+@dataclass
+class StreamCounters:
+    """What the agents' WebSocket streams delivered."""
+
+    sightings: int = 0
+    frames: int = 0
+    malformed: int = 0
+
+
 LINK_CHECK_INTERVAL_S = 0.25
+PRUNE_INTERVAL_S = 3600.0
 
 
 class GroundStation:
-    def __init__(self, settings: GcsSettings) -> None:
+    def __init__(
+        self,
+        settings: GcsSettings,
+        engine: Engine | None = None,
+        sessions: sessionmaker[Session] | None = None,
+    ) -> None:
+        """``engine``/``sessions`` may be given (tests bind them to a connection they roll back)."""
         self.settings = settings
-        self.engine: Engine = db.make_engine(settings.resolved_database_url())
-        self.sessions: sessionmaker[Session] = db.make_sessionmaker(self.engine)
+        self.engine: Engine = engine or db.make_engine(settings.resolved_database_url())
+        self._owns_engine = engine is None
+        self.sessions: sessionmaker[Session] = sessions or db.make_sessionmaker(self.engine)
         self.registry = DroneRegistry(link_timeout_s=settings.link_timeout_s)
         self.hub = LiveHub()
-        self.ingest = TelemetryIngest(self.registry, self.hub, self.sessions)
-        self.listener = MavlinkListener(settings.mavlink, self.ingest.handle)
+        self.listener = MavlinkListener(settings.mavlink, self._on_mavlink)
+        self.bridge = ParamBridge(self.listener, settings.param_timeout_s, settings.param_retries)
+        self.recorder = FlightRecorder(
+            self.sessions,
+            settings.flight_log_dir,
+            settings.telemetry_sample_interval_s,
+            self.hub.publish_json,
+        )
+        self.ingest = TelemetryIngest(self.registry, self.hub, self.sessions, self.recorder, self.bridge)
+        self.geolocator = Geolocator(
+            settings.camera_hfov_deg, settings.camera_vfov_deg, settings.position_sigma_m
+        )
+        # The frame size each drone last reported; sightings carry boxes in those pixels.
+        self.frame_sizes: dict[int, tuple[float, float]] = {}
+        self.agent_counters = StreamCounters()
         self._tasks: list[asyncio.Task[None]] = []
 
-    def open(self) -> None:
+    def _on_mavlink(self, msg: object) -> None:
+        self.ingest.handle(msg)
+
+    def frame_size(self, drone_id: int) -> tuple[float, float]:
+        return self.frame_sizes.get(drone_id, DEFAULT_FRAME_SIZE)
+
+    def open(self, migrate: bool = True) -> None:
         """Migrate the database and bind the MAVLink socket; raises StartupError on failure."""
-        db.migrate(self.engine)
+        if migrate:
+            db.migrate(self.engine)
+        with db.transaction(self.sessions) as session:
+            closed = flights_service.close_unfinished(session, "restart")
+            pruned = flights_service.prune_telemetry(session, self.settings.telemetry_retention_days)
+        if closed or pruned:
+            log.info("closed %d unfinished flights, pruned %d old telemetry samples", closed, pruned)
         self.listener.open()
 
     async def start(self) -> None:
         self.hub.bind(asyncio.get_running_loop())
         self.listener.start()
         self._tasks.append(asyncio.create_task(self._watch_links(), name="link-watch"))
+        self._tasks.append(asyncio.create_task(self._prune(), name="telemetry-retention"))
         log.info("listening for MAVLink on %s", self.settings.mavlink)
 
     async def stop(self) -> None:
@@ -54,9 +103,30 @@ class GroundStation:
                 await task
         self._tasks.clear()
         self.listener.stop()
-        self.engine.dispose()
+        try:
+            self.recorder.close_all("shutdown")
+        except Exception:
+            log.exception("closing open flights failed")
+        if self._owns_engine:
+            self.engine.dispose()
 
     async def _watch_links(self) -> None:
         while True:
-            self.ingest.check_links()
+            try:
+                self.ingest.check_links()
+            except Exception:
+                log.exception("link check failed")
             await asyncio.sleep(LINK_CHECK_INTERVAL_S)
+
+    async def _prune(self) -> None:
+        while True:
+            await asyncio.sleep(PRUNE_INTERVAL_S)
+
+            def prune() -> int:
+                with db.transaction(self.sessions) as session:
+                    return flights_service.prune_telemetry(session, self.settings.telemetry_retention_days)
+
+            try:
+                await asyncio.to_thread(prune)
+            except Exception:
+                log.exception("pruning telemetry failed")

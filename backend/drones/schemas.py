@@ -15,6 +15,19 @@ class Attitude(BaseModel):
     yaw_deg: float
 
 
+class Position(BaseModel):
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    relative_alt_m: float
+    heading_deg: float | None
+
+
+class Battery(BaseModel):
+    voltage_v: float | None
+    remaining_pct: float | None
+
+
 class DroneLive(BaseModel):
     """Latest known state of one drone, as of ``heartbeat_age_s`` ago."""
 
@@ -28,3 +41,7 @@ class DroneLive(BaseModel):
     attitude: Attitude | None
     attitude_age_s: float | None
     messages_received: int
+    position: Position | None = None
+    distance_m: float | None = None
+    battery: Battery | None = None
+    flight_id: int | None = None

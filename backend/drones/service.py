@@ -2,23 +2,28 @@
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from backend.db import insert_ignoring_duplicates
 from backend.models import Drone
 from backend.models.base import utcnow
 
 
-def record_seen(session: Session, system_id: int) -> Drone:
-    drone = session.get(Drone, system_id)
-    now = utcnow()
-    if drone is None:
-        drone = Drone(id=system_id, name=f"drone {system_id}", first_seen=now, last_seen=now)
-        session.add(drone)
-    else:
-        drone.last_seen = now
-    return drone
+def record_seen(session: Session, system_id: int) -> None:
+    ensure(session, system_id)
+    session.execute(update(Drone).where(Drone.id == system_id).values(last_seen=utcnow()))
 
 
 def list_known(session: Session) -> list[Drone]:
     return list(session.scalars(select(Drone).order_by(Drone.id)))
+
+
+def ensure(session: Session, system_id: int) -> None:
+    """Make sure the drone has a row, whichever writer (MAVLink or agent stream) hears it first."""
+    now = utcnow()
+    insert_ignoring_duplicates(
+        session,
+        Drone.__table__,  # type: ignore[arg-type]
+        [{"id": system_id, "name": f"drone {system_id}", "first_seen": now, "last_seen": now}],
+    )

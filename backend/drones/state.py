@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from backend.drones.schemas import Attitude, DroneLive, LinkState
+from backend.drones.schemas import Attitude, Battery, DroneLive, LinkState, Position
 
 
 @dataclass
@@ -27,6 +27,10 @@ class _Drone:
     attitude_time: float | None = None
     messages: int = 0
     link: LinkState = "ok"
+    position: Position | None = None
+    distance_m: float | None = None
+    battery: Battery | None = None
+    flight_id: int | None = None
 
 
 @dataclass
@@ -72,6 +76,28 @@ class DroneRegistry:
             drone.attitude_time = self.clock()
             drone.messages += 1
 
+    def position(self, system_id: int, position: Position) -> None:
+        with self._lock:
+            drone, _ = self._get(system_id)
+            drone.position = position
+            drone.messages += 1
+
+    def distance(self, system_id: int, distance_m: float | None) -> None:
+        with self._lock:
+            drone, _ = self._get(system_id)
+            drone.distance_m = distance_m
+            drone.messages += 1
+
+    def battery(self, system_id: int, battery: Battery) -> None:
+        with self._lock:
+            drone, _ = self._get(system_id)
+            drone.battery = battery
+            drone.messages += 1
+
+    def set_flight(self, system_id: int, flight_id: int | None) -> None:
+        with self._lock:
+            self._get(system_id)[0].flight_id = flight_id
+
     def other_message(self, system_id: int) -> None:
         with self._lock:
             self._get(system_id)[0].messages += 1
@@ -111,4 +137,8 @@ class DroneRegistry:
             attitude=drone.attitude,
             attitude_age_s=None if drone.attitude_time is None else round(now - drone.attitude_time, 3),
             messages_received=drone.messages,
+            position=drone.position,
+            distance_m=drone.distance_m,
+            battery=drone.battery,
+            flight_id=drone.flight_id,
         )

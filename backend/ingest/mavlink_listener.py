@@ -20,6 +20,8 @@ from drone_agent.errors import StartupError
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
+mavlink = mavutil.mavlink
+
 log = logging.getLogger(__name__)
 
 GCS_SYSTEM_ID = 254
@@ -55,6 +57,11 @@ class MavlinkListener:
         except OSError as e:
             raise StartupError(f"cannot listen for MAVLink on {self.connection}: {e.strerror or e}") from e
         self._conn.mav.robust_parsing = True
+
+    @property
+    def mav(self) -> Any:
+        """The encoder (``mav.param_set_encode(...)``); valid once :meth:`open` has run."""
+        return self._conn.mav
 
     def start(self) -> None:
         if self._conn is None:

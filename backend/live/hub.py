@@ -9,6 +9,7 @@ so far behind that they overflow is disconnected and re-syncs over REST when it 
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
 import threading
 from collections import OrderedDict, deque
@@ -17,7 +18,8 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-Message = dict[str, Any]
+# A dict (sent as JSON), a str already encoded as JSON, or bytes (a binary frame).
+Message = dict[str, Any] | str | bytes
 
 
 class ClientTooSlowError(Exception):
@@ -86,6 +88,10 @@ class LiveHub:
     @property
     def client_count(self) -> int:
         return len(self._clients)
+
+    def publish_json(self, message: dict[str, Any], coalesce_key: str | None = None) -> None:
+        """Encode once here rather than once per client."""
+        self.publish(json.dumps(message, separators=(",", ":"), default=str), coalesce_key)
 
     def publish(self, message: Message, coalesce_key: str | None = None) -> None:
         """Thread-safe. Hands the message to the event loop; never blocks the caller."""

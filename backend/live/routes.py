@@ -8,7 +8,8 @@ import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from backend.live.hub import ClientTooSlowError
+from backend.auth.deps import identify, origin_allowed
+from backend.live.hub import ClientTooSlowError, Message
 from backend.station import GroundStation
 
 log = logging.getLogger(__name__)
@@ -21,6 +22,14 @@ SEND_TIMEOUT_S = 5.0
 @router.websocket("/ws/live")
 async def live(websocket: WebSocket) -> None:
     station: GroundStation = websocket.app.state.station
+    if not origin_allowed(websocket):
+        await websocket.close(code=1008, reason="origin not allowed")
+        return
+    with station.sessions() as session, session.begin():
+        _mode, operator = identify(websocket, session, allow_query=True)
+    if operator is None:
+        await websocket.close(code=1008, reason="log in first")
+        return
     await websocket.accept()
     outbox = station.hub.connect()
     try:
@@ -37,7 +46,7 @@ async def live(websocket: WebSocket) -> None:
                     getter.cancel()
                     break
                 # A client that stops reading must not hold its sender forever.
-                await asyncio.wait_for(websocket.send_json(getter.result()), SEND_TIMEOUT_S)
+                await asyncio.wait_for(_send(websocket, getter.result()), SEND_TIMEOUT_S)
         finally:
             receiver.cancel()
             with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect):
@@ -50,6 +59,15 @@ async def live(websocket: WebSocket) -> None:
         pass
     finally:
         station.hub.disconnect(outbox)
+
+
+async def _send(websocket: WebSocket, message: Message) -> None:
+    if isinstance(message, bytes):
+        await websocket.send_bytes(message)
+    elif isinstance(message, str):
+        await websocket.send_text(message)
+    else:
+        await websocket.send_json(message)
 
 
 async def _drain_incoming(websocket: WebSocket) -> None:

@@ -2,5 +2,22 @@
 
 from backend.models.base import Base
 from backend.models.drone import Drone
+from backend.models.flight import Event, Flight, TelemetrySample
+from backend.models.operator import ROLES, Operator, OperatorToken
+from backend.models.params import ParamChange
+from backend.models.sighting import REVIEW_STATUSES, Observation, Sighting
 
-__all__ = ["Base", "Drone"]
+__all__ = [
+    "REVIEW_STATUSES",
+    "ROLES",
+    "Base",
+    "Drone",
+    "Event",
+    "Flight",
+    "Observation",
+    "Operator",
+    "OperatorToken",
+    "ParamChange",
+    "Sighting",
+    "TelemetrySample",
+]

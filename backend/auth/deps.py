@@ -1,0 +1,110 @@
+"""Who is asking, and may they: ``CurrentOperator`` for any logged-in role, ``require(role)`` for more.
+
+Open demo mode: while no operator account exists and the station serves only this machine (bound to
+a loopback address), every request acts as an engineer named ``demo``. Once an account exists, or
+on any other address, every request needs a login (a Bearer token or the session cookie).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+from collections.abc import Callable
+from typing import Annotated
+
+from fastapi import Depends
+from sqlalchemy.orm import Session
+from starlette.requests import HTTPConnection
+
+from backend.auth import service
+from backend.auth.schemas import AuthMode, OperatorOut, Role
+from backend.errors import ForbiddenError, UnauthorizedError
+from backend.station import GroundStation
+
+COOKIE_NAME = "searchlight_session"
+ROLE_RANK: dict[str, int] = {"viewer": 0, "operator": 1, "engineer": 2}
+DEMO_OPERATOR = OperatorOut(username="demo", role="engineer")
+
+
+def is_loopback(host: str | None) -> bool:
+    if host in ("localhost", "testclient"):
+        return True
+    try:
+        return host is not None and ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def auth_mode(station: GroundStation, session: Session) -> AuthMode:
+    if is_loopback(station.settings.host) and not service.has_operators(session):
+        return "open-localhost"
+    return "accounts"
+
+
+def token_of(conn: HTTPConnection, allow_query: bool = False) -> str | None:
+    """Browsers cannot set headers on a WebSocket: there (only) ``?token=`` is accepted too."""
+    header = conn.headers.get("authorization", "")
+    scheme, _, value = header.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    cookie = conn.cookies.get(COOKIE_NAME)
+    if cookie:
+        return cookie
+    return conn.query_params.get("token") if allow_query else None
+
+
+def identify(
+    conn: HTTPConnection, session: Session, allow_query: bool = False
+) -> tuple[AuthMode, OperatorOut | None]:
+    """The mode and the operator (None: nobody logged in)."""
+    station: GroundStation = conn.app.state.station
+    token = token_of(conn, allow_query)
+    if token:
+        operator = service.operator_for_token(session, token)
+        if operator is not None:
+            return auth_mode(station, session), OperatorOut(username=operator.username, role=operator.role)  # type: ignore[arg-type]
+    mode = auth_mode(station, session)
+    client = conn.client.host if conn.client else None
+    if mode == "open-localhost" and is_loopback(client):
+        return mode, DEMO_OPERATOR
+    return mode, None
+
+
+def _current(conn: HTTPConnection) -> OperatorOut:
+    # Its own short session: a request that then waits on a drone must not hold a connection.
+    station: GroundStation = conn.app.state.station
+    with station.sessions() as session, session.begin():
+        _mode, operator = identify(conn, session)
+    if operator is None:
+        raise UnauthorizedError("log in first (POST /api/auth/login)")
+    return operator
+
+
+CurrentOperator = Annotated[OperatorOut, Depends(_current)]
+
+
+def require(role: Role) -> Callable[[OperatorOut], OperatorOut]:
+    def check(operator: CurrentOperator) -> OperatorOut:
+        if ROLE_RANK[operator.role] < ROLE_RANK[role]:
+            raise ForbiddenError(f"this needs the {role} role; {operator.username} is a {operator.role}")
+        return operator
+
+    return check
+
+
+ReviewerDep = Annotated[OperatorOut, Depends(require("operator"))]
+EngineerDep = Annotated[OperatorOut, Depends(require("engineer"))]
+
+
+def origin_allowed(conn: HTTPConnection) -> bool:
+    """A WebSocket from a browser must come from this station's own page (or a configured origin).
+
+    Browsers always send ``Origin`` on a WebSocket; agents and scripts send none and are let through.
+    """
+    origin = conn.headers.get("origin")
+    if origin is None:
+        return True
+    station: GroundStation = conn.app.state.station
+    if origin in station.settings.allowed_origins:
+        return True
+    _scheme, _, rest = origin.partition("://")
+    return rest.rstrip("/") == conn.headers.get("host", "")

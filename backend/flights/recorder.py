@@ -1,0 +1,240 @@
+"""Flights as they happen: open on arming, close on disarming or link loss; samples and the raw log.
+
+Called from the MAVLink listener thread (and the link watcher); the lock keeps both consistent.
+Telemetry is downsampled to one row per drone per ``sample_interval_s`` and written in batches, so
+50 Hz from ten drones costs a few small transactions a second. Every MAVLink message of a drone
+during its flight is appended to that flight's ``.tlog`` (pymavlink's format: an 8-byte big-endian
+microsecond timestamp before each raw packet), which any MAVLink tool can replay.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import IO, Any
+
+from sqlalchemy import insert
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.db import transaction
+from backend.drones import service as drones_service
+from backend.drones.schemas import DroneLive
+from backend.flights import service
+from backend.flights.schemas import EventOut, FlightOut
+from backend.models import TelemetrySample
+from backend.models.base import utcnow
+
+log = logging.getLogger(__name__)
+
+_TLOG_STAMP = struct.Struct(">Q")
+FLUSH_INTERVAL_S = 1.0
+
+Publish = Callable[[dict[str, Any]], None]
+
+
+@dataclass
+class _Open:
+    flight_id: int
+    tlog: IO[bytes] | None
+
+
+class FlightRecorder:
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        log_dir: Path,
+        sample_interval_s: float,
+        publish: Publish,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.sessions = sessions
+        self.log_dir = log_dir
+        self.sample_interval_s = sample_interval_s
+        self.publish = publish
+        self.clock = clock
+        self._open: dict[int, _Open] = {}
+        self._last_sample: dict[int, float] = {}
+        self._samples: list[dict[str, Any]] = []
+        self._last_flush = clock()
+        self._lock = threading.RLock()
+
+    def flight_of(self, drone_id: int) -> int | None:
+        with self._lock:
+            current = self._open.get(drone_id)
+            return None if current is None else current.flight_id
+
+    def armed_state(self, drone_id: int, armed: bool) -> int | None:
+        """A heartbeat's armed bit; returns the open flight's id (None when disarmed)."""
+        with self._lock:
+            current = self._open.get(drone_id)
+            if armed and current is None:
+                return self._start(drone_id)
+            if not armed and current is not None:
+                self._finish(drone_id, "disarm")
+                return None
+            return None if current is None else current.flight_id
+
+    def link_lost(self, drone_id: int) -> None:
+        with self._lock:
+            with transaction(self.sessions) as session:
+                flight_id = self.flight_of(drone_id)
+                event = service.add_event(
+                    session,
+                    "link_lost",
+                    f"no heartbeat from drone {drone_id}",
+                    drone_id=drone_id,
+                    flight_id=flight_id,
+                    severity="warning",
+                )
+                out = EventOut.model_validate(event)
+            self.publish({"type": "event", "data": out.model_dump(mode="json")})
+            if drone_id in self._open:
+                self._finish(drone_id, "link_lost")
+
+    def link_back(self, drone_id: int) -> None:
+        with transaction(self.sessions) as session:
+            event = service.add_event(
+                session,
+                "link_ok",
+                f"drone {drone_id} heard",
+                drone_id=drone_id,
+                flight_id=self.flight_of(drone_id),
+            )
+            out = EventOut.model_validate(event)
+        self.publish({"type": "event", "data": out.model_dump(mode="json")})
+
+    def event(self, drone_id: int, kind: str, message: str, severity: str) -> None:
+        with transaction(self.sessions) as session:
+            event = service.add_event(
+                session,
+                kind,
+                message,
+                drone_id=drone_id,
+                flight_id=self.flight_of(drone_id),
+                severity=severity,
+            )
+            out = EventOut.model_validate(event)
+        self.publish({"type": "event", "data": out.model_dump(mode="json")})
+
+    def raw(self, drone_id: int, packet: bytes) -> None:
+        with self._lock:
+            current = self._open.get(drone_id)
+            if current is None or current.tlog is None:
+                return
+            try:
+                current.tlog.write(_TLOG_STAMP.pack(int(time.time() * 1e6)) + packet)
+            except OSError:
+                log.exception("writing the flight log failed; logging stops for flight %d", current.flight_id)
+                current.tlog = None
+
+    def sample(self, live: DroneLive) -> None:
+        """Keep one sample per interval; flush the batch about once a second."""
+        now = self.clock()
+        with self._lock:
+            last = self._last_sample.get(live.id)
+            if last is None or now - last >= self.sample_interval_s:
+                self._last_sample[live.id] = now
+                self._samples.append(_sample_row(live, self.flight_of(live.id)))
+            if now - self._last_flush >= FLUSH_INTERVAL_S:
+                self.flush()
+
+    def flush_if_due(self) -> None:
+        with self._lock:
+            due = self.clock() - self._last_flush >= FLUSH_INTERVAL_S
+        if due:
+            self.flush()
+
+    def flush(self) -> None:
+        with self._lock:
+            self._last_flush = self.clock()
+            rows, self._samples = self._samples, []
+            for current in self._open.values():
+                if current.tlog is not None:
+                    current.tlog.flush()
+        if rows:
+            with transaction(self.sessions) as session:
+                session.execute(insert(TelemetrySample), rows)
+
+    def close_all(self, reason: str = "shutdown") -> None:
+        with self._lock:
+            self.flush()
+            for drone_id in list(self._open):
+                self._finish(drone_id, reason)
+
+    def _start(self, drone_id: int) -> int:
+        now = utcnow()
+        self.flush()
+        with transaction(self.sessions) as session:
+            drones_service.ensure(session, drone_id)
+            flight = service.open_flight(session, drone_id, now)
+            event = service.add_event(
+                session, "armed", f"drone {drone_id} armed", drone_id=drone_id, flight_id=flight.id, time=now
+            )
+            flight_out = FlightOut.model_validate(flight)
+            event_out = EventOut.model_validate(event)
+        tlog: IO[bytes] | None = None
+        if flight.tlog_name:
+            try:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                tlog = (self.log_dir / flight.tlog_name).open("ab")
+            except OSError:
+                log.exception("cannot open the flight log %s", flight.tlog_name)
+        self._open[drone_id] = _Open(flight.id, tlog)
+        log.info("flight %d opened for drone %d", flight.id, drone_id)
+        self.publish({"type": "flight", "data": flight_out.model_dump(mode="json")})
+        self.publish({"type": "event", "data": event_out.model_dump(mode="json")})
+        return flight.id
+
+    def _finish(self, drone_id: int, reason: str) -> None:
+        self.flush()
+        current = self._open.pop(drone_id)
+        if current.tlog is not None:
+            current.tlog.close()
+        now = utcnow()
+        with transaction(self.sessions) as session:
+            flight = service.close_flight(session, current.flight_id, now, reason)
+            messages = {
+                "disarm": "disarmed",
+                "link_lost": "flight closed: link lost",
+                "shutdown": "flight closed",
+            }
+            event = service.add_event(
+                session,
+                "disarmed" if reason == "disarm" else "flight_closed",
+                f"drone {drone_id} {messages.get(reason, reason)}",
+                drone_id=drone_id,
+                flight_id=current.flight_id,
+                time=now,
+            )
+            flight_out = None if flight is None else FlightOut.model_validate(flight)
+            event_out = EventOut.model_validate(event)
+        log.info("flight %d closed (%s)", current.flight_id, reason)
+        if flight_out is not None:
+            self.publish({"type": "flight", "data": flight_out.model_dump(mode="json")})
+        self.publish({"type": "event", "data": event_out.model_dump(mode="json")})
+
+
+def _sample_row(live: DroneLive, flight_id: int | None) -> dict[str, Any]:
+    pos, att, bat = live.position, live.attitude, live.battery
+    return {
+        "drone_id": live.id,
+        "flight_id": flight_id,
+        "time": datetime.now(UTC),
+        "armed": live.armed,
+        "lat_deg": pos.lat_deg if pos else None,
+        "lon_deg": pos.lon_deg if pos else None,
+        "alt_m": pos.alt_m if pos else None,
+        "relative_alt_m": pos.relative_alt_m if pos else None,
+        "roll_deg": att.roll_deg if att else None,
+        "pitch_deg": att.pitch_deg if att else None,
+        "yaw_deg": att.yaw_deg if att else None,
+        "distance_m": live.distance_m,
+        "voltage_v": bat.voltage_v if bat else None,
+        "battery_pct": bat.remaining_pct if bat else None,
+    }

@@ -1,0 +1,159 @@
+"""``/ws/agent``: each drone's frame and sighting stream (wire format in :mod:`drone_agent.protocol`).
+
+Sightings are written first, then acknowledged by id, then broadcast: the agent forgets a sighting
+only once it is in the database. Under load, sightings that queue up while a write runs go into the
+next write together, so the database sees a few larger transactions instead of many small ones.
+Frames are never stored: they go straight to the live hub, where each browser keeps only the latest.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from pydantic import ValidationError
+
+from backend.auth.deps import origin_allowed
+from backend.db import transaction
+from backend.sightings import service
+from backend.sightings.schemas import SightingOut
+from backend.station import GroundStation, StreamCounters
+from drone_agent import protocol
+
+log = logging.getLogger(__name__)
+
+router = APIRouter()
+
+MAX_BATCH = 200
+QUEUE_LIMIT = 1000
+
+
+@router.websocket("/ws/agent")
+async def agent_stream(websocket: WebSocket) -> None:
+    station: GroundStation = websocket.app.state.station
+    if not origin_allowed(websocket):
+        await websocket.close(code=1008, reason="origin not allowed")
+        return
+    await websocket.accept()
+    # The writer applies back-pressure: when the queue is full, reading stops until it drains.
+    queue: asyncio.Queue[protocol.Sighting | tuple[str, bytes] | None] = asyncio.Queue(QUEUE_LIMIT)
+    writer = asyncio.create_task(_write(station, websocket, queue), name="agent-writer")
+    counters: StreamCounters = station.agent_counters
+    try:
+        while not writer.done():
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                break
+            if message.get("text") is not None:
+                try:
+                    parsed = protocol.agent_text.validate_json(message["text"])
+                except ValidationError:
+                    counters.malformed += 1
+                    log.warning("malformed agent message dropped")
+                    continue
+                if isinstance(parsed, protocol.Hello):
+                    log.info(
+                        "agent of drone %d connected (version %s)", parsed.drone_id, parsed.agent_version
+                    )
+                    if parsed.protocol != protocol.PROTOCOL_VERSION:
+                        await websocket.close(code=1002, reason=f"protocol {protocol.PROTOCOL_VERSION} only")
+                        break
+                else:
+                    await queue.put(parsed)
+            elif message.get("bytes") is not None:
+                data: bytes = message["bytes"]
+                try:
+                    header, jpeg = protocol.unpack_binary(data)
+                except (ValueError, ValidationError):
+                    counters.malformed += 1
+                    continue
+                if isinstance(header, protocol.FrameMeta):
+                    counters.frames += 1
+                    _publish_frame(station, header, data)
+                else:
+                    await queue.put((header.sighting_id, jpeg))
+    except WebSocketDisconnect:
+        pass
+    finally:
+        # Whatever was received is still written (and acknowledged, if the socket is open).
+        with contextlib.suppress(asyncio.QueueFull):
+            queue.put_nowait(None)
+        try:
+            await asyncio.wait_for(writer, 10)
+        except (TimeoutError, WebSocketDisconnect, RuntimeError):
+            writer.cancel()
+
+
+def _publish_frame(station: GroundStation, header: protocol.FrameMeta, data: bytes) -> None:
+    station.frame_sizes[header.drone_id] = (float(header.width), float(header.height))
+    hub = station.hub
+    # The browser gets the agent's own binary message: header (FrameMeta JSON) then the JPEG.
+    hub.publish(data, coalesce_key=f"frame:{header.drone_id}")
+    hub.publish_json(
+        {
+            "type": "detections",
+            "data": {
+                "drone": header.drone_id,
+                "frame_id": header.frame_id,
+                "capture_time": header.capture_time,
+                "width": header.width,
+                "height": header.height,
+                "detections": [d.model_dump() for d in header.detections],
+            },
+        },
+        coalesce_key=f"detections:{header.drone_id}",
+    )
+
+
+async def _write(
+    station: GroundStation,
+    websocket: WebSocket,
+    queue: asyncio.Queue[protocol.Sighting | tuple[str, bytes] | None],
+) -> None:
+    done = False
+    while not done:
+        batch: list[protocol.Sighting] = []
+        snapshots: list[tuple[str, bytes]] = []
+        item = await queue.get()
+        while True:
+            if item is None:
+                done = True
+            elif isinstance(item, tuple):
+                snapshots.append(item)
+            else:
+                batch.append(item)
+            if done or queue.empty() or len(batch) >= MAX_BATCH:
+                break
+            item = queue.get_nowait()
+        if not batch and not snapshots:
+            continue
+        changed, attached = await asyncio.to_thread(_store, station, batch, snapshots)
+        station.agent_counters.sightings += len(batch)
+        if batch:
+            ack = protocol.Ack(sighting_ids=list(dict.fromkeys(s.sighting_id for s in batch)))
+            with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+                await websocket.send_text(ack.model_dump_json())
+        for out in changed:
+            station.hub.publish_json({"type": "sighting", "data": out.model_dump(mode="json")})
+        for sighting_id in attached:
+            log.debug("snapshot stored for sighting %s", sighting_id)
+
+
+def _store(
+    station: GroundStation, batch: list[protocol.Sighting], snapshots: list[tuple[str, bytes]]
+) -> tuple[list[SightingOut], list[str]]:
+    with transaction(station.sessions) as session:
+        ids = service.ingest(
+            session, batch, station.geolocator, station.frame_size, station.recorder.flight_of
+        )
+        attached = []
+        for sighting_id, jpeg in snapshots:
+            if service.attach_snapshot(session, sighting_id, jpeg):
+                attached.append(sighting_id)
+            else:
+                log.warning("snapshot for unknown sighting %s dropped", sighting_id)
+        session.flush()
+        changed = dict.fromkeys([*ids, *attached])
+        return [service.to_out(r) for r in service.get_many(session, list(changed))], attached

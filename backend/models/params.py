@@ -1,0 +1,28 @@
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import Float, ForeignKey, String, Text
+from sqlalchemy.orm import Mapped, mapped_column
+
+from backend.models.base import Base, UtcDateTime, utcnow
+from backend.models.flight import BigId
+
+PARAM_OUTCOMES = ("acknowledged", "refused", "timeout")
+
+
+class ParamChange(Base):
+    """Every gain change asked of a drone: who, when, old → new, and what the drone said."""
+
+    __tablename__ = "param_changes"
+
+    id: Mapped[int] = mapped_column(BigId, primary_key=True)
+    time: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, index=True)
+    drone_id: Mapped[int] = mapped_column(ForeignKey("drones.id"), index=True)
+    name: Mapped[str] = mapped_column(String(16))
+    old_value: Mapped[float | None] = mapped_column(Float)
+    requested_value: Mapped[float] = mapped_column(Float)
+    value: Mapped[float | None] = mapped_column(Float, doc="the value the drone reports after the change")
+    outcome: Mapped[str] = mapped_column(String(16))
+    reason: Mapped[str | None] = mapped_column(Text)
+    operator: Mapped[str] = mapped_column(String(64))

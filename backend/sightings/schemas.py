@@ -1,0 +1,79 @@
+"""What REST clients and the browser see of sightings, and what they may send to review one."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+ReviewStatus = Literal["new", "confirmed", "dismissed", "found"]
+SortKey = Literal["time", "-time", "score", "-score"]
+ExportFormat = Literal["csv", "geojson", "kml", "gpx"]
+
+
+class Box(BaseModel):
+    """Pixels of the frame the detection came from."""
+
+    x1: float
+    y1: float
+    x2: float
+    y2: float
+
+
+class EstimatedPosition(BaseModel):
+    """Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius."""
+
+    lat_deg: float | None
+    lon_deg: float | None
+    north_m: float | None = Field(description="from the launch point, when there is no GPS")
+    east_m: float | None
+    uncertainty_m: float | None
+
+
+class SightingOut(BaseModel):
+    id: str
+    drone_id: int
+    flight_id: int | None
+    frame_id: int
+    time: datetime
+    box: Box
+    score: float
+    detector: str
+    has_snapshot: bool
+    position: EstimatedPosition | None
+    drone_alt_m: float | None
+    status: ReviewStatus
+    reviewer: str | None
+    note: str | None
+    reviewed_at: datetime | None
+    created_at: datetime
+    updated_at: datetime
+
+
+class SightingPage(BaseModel):
+    items: list[SightingOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class SightingReview(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    status: ReviewStatus | None = None
+    note: str | None = Field(None, max_length=2000)
+
+
+class SightingFilter(BaseModel):
+    """The same filters serve the list and every export."""
+
+    flight: int | None = None
+    drone: int | None = None
+    status: list[ReviewStatus] | None = None
+    min_score: float | None = Field(None, ge=0, le=1)
+    since: datetime | None = None
+    until: datetime | None = None
+    bbox: tuple[float, float, float, float] | None = Field(
+        None, description="min_lon, min_lat, max_lon, max_lat (WGS 84)"
+    )

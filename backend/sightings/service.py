@@ -1,0 +1,269 @@
+"""Sighting ingest, queries and review, in one place."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import ColumnElement, Select, func, select, update
+from sqlalchemy.orm import Session, undefer
+
+from backend.db import insert_ignoring_duplicates
+from backend.drones import service as drones_service
+from backend.errors import NotFoundError
+from backend.models import Observation, Sighting
+from backend.models.base import utcnow
+from backend.sightings import geolocate
+from backend.sightings.schemas import (
+    Box,
+    EstimatedPosition,
+    SightingFilter,
+    SightingOut,
+    SightingReview,
+    SortKey,
+)
+from drone_agent import protocol
+
+DEFAULT_FRAME_SIZE = (640.0, 480.0)
+
+
+class Geolocator:
+    """Camera model settings for :func:`geolocate.locate`."""
+
+    def __init__(self, hfov_deg: float, vfov_deg: float, position_sigma_m: float) -> None:
+        self.hfov_rad = math.radians(hfov_deg)
+        self.vfov_rad = math.radians(vfov_deg)
+        self.position_sigma_m = position_sigma_m
+
+    def locate(
+        self, sighting: protocol.Sighting, frame_size: tuple[float, float]
+    ) -> geolocate.GroundFix | None:
+        pose = sighting.pose
+        if pose is None or pose.altitude_m is None:
+            return None
+        det = sighting.detection
+        return geolocate.locate(
+            box_center_px=((det.x1 + det.x2) / 2, (det.y1 + det.y2) / 2),
+            frame_size_px=frame_size,
+            roll_rad=pose.roll_rad,
+            pitch_rad=pose.pitch_rad,
+            yaw_rad=pose.yaw_rad,
+            altitude_m=pose.altitude_m,
+            hfov_rad=self.hfov_rad,
+            vfov_rad=self.vfov_rad,
+            position_sigma_m=self.position_sigma_m,
+            lat_deg=pose.lat_deg,
+            lon_deg=pose.lon_deg,
+            drone_north_m=pose.north_m,
+            drone_east_m=pose.east_m,
+        )
+
+
+def _utc(unix_s: float) -> datetime:
+    return datetime.fromtimestamp(unix_s, UTC)
+
+
+def ingest(
+    session: Session,
+    sightings: Sequence[protocol.Sighting],
+    geolocator: Geolocator,
+    frame_size: Callable[[int], tuple[float, float]],
+    flight_of: Callable[[int], int | None],
+) -> list[str]:
+    """Store sightings; a resent id is harmless. Returns the ids that are new or gained an observation."""
+    if not sightings:
+        return []
+    now = utcnow()
+    for drone_id in sorted({s.drone_id for s in sightings}):
+        drones_service.ensure(session, drone_id)
+    rows: list[dict[str, Any]] = []
+    for s in sightings:
+        det = s.detection
+        fix = geolocator.locate(s, frame_size(s.drone_id))
+        rows.append(
+            {
+                "id": s.sighting_id,
+                "drone_id": s.drone_id,
+                "flight_id": flight_of(s.drone_id),
+                "frame_id": s.frame_id,
+                "time": _utc(s.capture_time),
+                "x1": det.x1,
+                "y1": det.y1,
+                "x2": det.x2,
+                "y2": det.y2,
+                "score": det.score,
+                "detector": det.detector,
+                "has_snapshot": False,
+                "lat_deg": fix.lat_deg if fix else None,
+                "lon_deg": fix.lon_deg if fix else None,
+                "north_m": fix.north_m if fix else None,
+                "east_m": fix.east_m if fix else None,
+                "uncertainty_m": fix.uncertainty_m if fix else None,
+                "drone_alt_m": s.pose.altitude_m if s.pose else None,
+                "status": "new",
+                "created_at": now,
+                "updated_at": now,
+            }
+        )
+    # Within one batch the first copy of an id wins, as it would across batches.
+    unique = list({r["id"]: r for r in reversed(rows)}.values())
+    new_ids = set(insert_ignoring_duplicates(session, Sighting.__table__, unique))  # type: ignore[arg-type]
+    observations = [
+        {
+            "sighting_id": s.sighting_id,
+            "frame_id": s.frame_id,
+            "time": _utc(s.capture_time),
+            "x1": s.detection.x1,
+            "y1": s.detection.y1,
+            "x2": s.detection.x2,
+            "y2": s.detection.y2,
+            "score": s.detection.score,
+            "detector": s.detection.detector,
+        }
+        for s in sightings
+    ]
+    observed = set(
+        insert_ignoring_duplicates(
+            session,
+            Observation.__table__,  # type: ignore[arg-type]
+            observations,
+            key="sighting_id",
+        )
+    )
+    best: dict[str, float] = {}
+    for s in sightings:
+        best[s.sighting_id] = max(best.get(s.sighting_id, 0.0), s.detection.score)
+    # A known sighting seen in a new frame: keep its best score.
+    for sighting_id in observed - new_ids:
+        session.execute(
+            update(Sighting)
+            .where(Sighting.id == sighting_id, Sighting.score < best[sighting_id])
+            .values(score=best[sighting_id], updated_at=now)
+        )
+    changed = new_ids | observed
+    return list(dict.fromkeys(s.sighting_id for s in sightings if s.sighting_id in changed))
+
+
+def attach_snapshot(session: Session, sighting_id: str, jpeg: bytes) -> bool:
+    """False when the sighting is unknown (its snapshot came first, or it was never sent)."""
+    result = session.execute(
+        update(Sighting)
+        .where(Sighting.id == sighting_id)
+        .values(snapshot=jpeg, has_snapshot=True, updated_at=utcnow())
+    )
+    count: int = result.rowcount  # type: ignore[attr-defined]
+    return count > 0
+
+
+def to_out(row: Sighting) -> SightingOut:
+    located = row.lat_deg is not None or row.north_m is not None
+    return SightingOut(
+        id=row.id,
+        drone_id=row.drone_id,
+        flight_id=row.flight_id,
+        frame_id=row.frame_id,
+        time=row.time,
+        box=Box(x1=row.x1, y1=row.y1, x2=row.x2, y2=row.y2),
+        score=row.score,
+        detector=row.detector,
+        has_snapshot=row.has_snapshot,
+        position=EstimatedPosition(
+            lat_deg=row.lat_deg,
+            lon_deg=row.lon_deg,
+            north_m=row.north_m,
+            east_m=row.east_m,
+            uncertainty_m=row.uncertainty_m,
+        )
+        if located
+        else None,
+        drone_alt_m=row.drone_alt_m,
+        status=row.status,  # type: ignore[arg-type]
+        reviewer=row.reviewer,
+        note=row.note,
+        reviewed_at=row.reviewed_at,
+        created_at=row.created_at,
+        updated_at=row.updated_at,
+    )
+
+
+def get(session: Session, sighting_id: str) -> Sighting:
+    row = session.get(Sighting, sighting_id)
+    if row is None:
+        raise NotFoundError(f"no sighting {sighting_id!r}")
+    return row
+
+
+def get_many(session: Session, ids: Sequence[str]) -> list[Sighting]:
+    rows = {r.id: r for r in session.scalars(select(Sighting).where(Sighting.id.in_(ids)))}
+    return [rows[i] for i in ids if i in rows]
+
+
+def snapshot(session: Session, sighting_id: str) -> bytes:
+    row = session.scalars(
+        select(Sighting).where(Sighting.id == sighting_id).options(undefer(Sighting.snapshot))
+    ).first()
+    if row is None:
+        raise NotFoundError(f"no sighting {sighting_id!r}")
+    if row.snapshot is None:
+        raise NotFoundError(f"sighting {sighting_id!r} has no snapshot (yet)")
+    return row.snapshot
+
+
+def filtered(query: Select[tuple[Sighting]], f: SightingFilter) -> Select[tuple[Sighting]]:
+    if f.flight is not None:
+        query = query.where(Sighting.flight_id == f.flight)
+    if f.drone is not None:
+        query = query.where(Sighting.drone_id == f.drone)
+    if f.status:
+        query = query.where(Sighting.status.in_(f.status))
+    if f.min_score is not None:
+        query = query.where(Sighting.score >= f.min_score)
+    if f.since is not None:
+        query = query.where(Sighting.time >= f.since)
+    if f.until is not None:
+        query = query.where(Sighting.time <= f.until)
+    if f.bbox is not None:
+        min_lon, min_lat, max_lon, max_lat = f.bbox
+        query = query.where(
+            Sighting.lat_deg.between(min_lat, max_lat), Sighting.lon_deg.between(min_lon, max_lon)
+        )
+    return query
+
+
+_ORDER: dict[str, tuple[ColumnElement[Any], ColumnElement[Any]]] = {
+    "time": (Sighting.time.asc(), Sighting.id.asc()),
+    "-time": (Sighting.time.desc(), Sighting.id.desc()),
+    "score": (Sighting.score.asc(), Sighting.id.asc()),
+    "-score": (Sighting.score.desc(), Sighting.id.desc()),
+}
+
+
+def search(
+    session: Session, f: SightingFilter, sort: SortKey, limit: int | None, offset: int = 0
+) -> tuple[list[Sighting], int]:
+    query = filtered(select(Sighting), f)
+    total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    query = query.order_by(*_ORDER[sort]).offset(offset)
+    if limit is not None:
+        query = query.limit(limit)
+    return list(session.scalars(query)), total
+
+
+def review(session: Session, sighting_id: str, change: SightingReview, reviewer: str) -> Sighting:
+    row = get(session, sighting_id)
+    now = utcnow()
+    if change.status is not None:
+        row.status = change.status
+    if change.note is not None:
+        row.note = change.note
+    row.reviewer = reviewer
+    row.reviewed_at = now
+    row.updated_at = now
+    session.flush()
+    return row
+
+
+def count_for_flight(session: Session, flight_id: int) -> int:
+    return session.scalar(select(func.count()).where(Sighting.flight_id == flight_id)) or 0
