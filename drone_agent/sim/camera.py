@@ -69,13 +69,16 @@ class SimCamera:
         # Beyond twice the field there is nothing to look up; keep the remap's coordinates bounded.
         np.clip(map_x, -1e4, 1e5, out=map_x)
         np.clip(map_y, -1e4, 1e5, out=map_y)
-        frame: U8Array = cv2.remap(
-            w.texture,
-            map_x,
-            map_y,
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=_OFF_FIELD_BGR,
+        frame: U8Array = np.asarray(
+            cv2.remap(
+                w.texture,
+                map_x,
+                map_y,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=_OFF_FIELD_BGR,
+            ),
+            np.uint8,
         )
         frame[~hits] = _SKY_BGR
         self._draw_people(frame, pose, r_nb.astype(np.float64))

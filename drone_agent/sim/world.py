@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -43,12 +44,13 @@ class Sprite:
 
 def _photo(name: str) -> U8Array:
     if name == "grace_hopper":
-        import matplotlib.cbook
+        import matplotlib
 
-        with matplotlib.cbook.get_sample_data("grace_hopper.jpg") as f:
-            data = np.frombuffer(f.read(), np.uint8)
-        img: U8Array = cv2.imdecode(data, cv2.IMREAD_COLOR)
-        return img
+        path = Path(matplotlib.get_data_path()) / "sample_data" / "grace_hopper.jpg"
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise FileNotFoundError(path)
+        return np.asarray(img, np.uint8)
     import skimage.data
 
     rgb = np.asarray(getattr(skimage.data, name)())
@@ -153,11 +155,13 @@ def _ground(h: int, w: int, m_per_px: float, rng: np.random.Generator) -> U8Arra
 
     # The photographs cover about 1.5 m of ground each (a blade of grass is a few centimetres).
     tile = max(16, round(1.5 / m_per_px))
-    grass = _tile_texture(np.asarray(skimage.data.grass()), h, w, tile, rng).astype(np.float32)
-    gravel = _tile_texture(np.asarray(skimage.data.gravel()), h, w, tile, rng).astype(np.float32)
+    grass_src = np.asarray(skimage.data.grass())  # type: ignore[no-untyped-call]
+    gravel_src = np.asarray(skimage.data.gravel())  # type: ignore[no-untyped-call]
+    grass = _tile_texture(grass_src, h, w, tile, rng).astype(np.float32)
+    gravel = _tile_texture(gravel_src, h, w, tile, rng).astype(np.float32)
     # Large, slow variations of colour and brightness (patches of lusher and drier grass).
     small = rng.normal(0.0, 1.0, (max(2, h // 400), max(2, w // 400))).astype(np.float32)
-    patch = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    patch = np.asarray(cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC), np.float32)
     # A gravel track across the field: a 4 m wide band with soft edges.
     track = np.zeros((h, w), np.float32)
     angle = rng.uniform(0.0, math.pi)
@@ -165,7 +169,7 @@ def _ground(h: int, w: int, m_per_px: float, rng: np.random.Generator) -> U8Arra
     p1 = (round(w / 2 - dx), round(h / 2 - dy))
     p2 = (round(w / 2 + dx), round(h / 2 + dy))
     cv2.line(track, p1, p2, 1.0, max(1, round(4.0 / m_per_px)))
-    track = cv2.blur(track, (max(1, round(0.5 / m_per_px)),) * 2)
+    track = np.asarray(cv2.blur(track, (max(1, round(0.5 / m_per_px)),) * 2), np.float32)
     keep = 1.0 - track
     channels = []
     for g_col, g_var, r_col in ((0.25, 0.05, 0.62), (0.55, 0.06, 0.66), (0.35, 0.04, 0.70)):
@@ -173,7 +177,7 @@ def _ground(h: int, w: int, m_per_px: float, rng: np.random.Generator) -> U8Arra
         c *= keep
         c += (gravel * r_col + 38.25) * track
         channels.append(np.clip(c, 0, 255).astype(np.uint8))
-    out: U8Array = cv2.merge(channels)
+    out: U8Array = np.asarray(cv2.merge(channels), np.uint8)
     return out
 
 
@@ -190,15 +194,15 @@ def _paint(world: World, d: Distractor, rng: np.random.Generator) -> None:
     cv2.ellipse(mask, (r, r), axes, math.degrees(d.heading_rad) - 90.0, 0, 360, 1.0, -1)
     roi = world.texture[y0 : y0 + 2 * r, x0 : x0 + 2 * r].astype(np.float32)
     if d.kind == "shadow":
-        mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, 0.15 * axes[1]))[..., None]
-        roi *= 1.0 - 0.55 * mask
+        soft = np.asarray(cv2.GaussianBlur(mask, (0, 0), max(1.0, 0.15 * axes[1])), np.float32)[..., None]
+        roi *= 1.0 - 0.55 * soft
     else:
         grey = float(rng.uniform(90, 160))
         yy = np.linspace(-1.0, 1.0, 2 * r, dtype=np.float32)[:, None]
         shade = grey * (1.0 - 0.35 * yy) + rng.normal(0, 12, (2 * r, 2 * r)).astype(np.float32)
         rock = np.stack([shade * 0.97, shade, shade * 1.02], axis=-1)
-        mask = cv2.GaussianBlur(mask, (0, 0), 1.0)[..., None]
-        roi = roi * (1.0 - mask) + rock * mask
+        soft = np.asarray(cv2.GaussianBlur(mask, (0, 0), 1.0), np.float32)[..., None]
+        roi = roi * (1.0 - soft) + rock * soft
     world.texture[y0 : y0 + 2 * r, x0 : x0 + 2 * r] = np.clip(roi, 0, 255).astype(np.uint8)
 
 
