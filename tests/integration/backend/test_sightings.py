@@ -1,0 +1,147 @@
+"""Agent stream → database → REST and live fan-out, on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import UTC, datetime
+
+from starlette.testclient import TestClient
+
+from backend.db import transaction
+from backend.sightings import service
+from backend.station import GroundStation
+from drone_agent import protocol
+from tests.integration.backend.fakes import sighting
+
+JPEG = b"\xff\xd8\xff\xe0fake jpeg\xff\xd9"
+
+
+def _ingest(station: GroundStation, *items: protocol.Sighting) -> None:
+    with transaction(station.sessions) as session:
+        service.ingest(session, items, station.geolocator, station.frame_size, lambda _d: None)
+
+
+def test_agent_sightings_are_stored_acknowledged_once_and_idempotent(
+    client: TestClient, station: GroundStation
+) -> None:
+    first, second = sighting(score=0.9, has_snapshot=True), sighting(score=0.6)
+    with client.websocket_connect("/ws/live") as live:
+        assert live.receive_json()["type"] == "snapshot"
+        with client.websocket_connect("/ws/agent") as agent:
+            agent.send_text(protocol.Hello(drone_id=1, agent_version="test").model_dump_json())
+            agent.send_text(first.model_dump_json())
+            agent.send_bytes(
+                protocol.pack_binary(protocol.SightingSnapshot(sighting_id=first.sighting_id), JPEG)
+            )
+            agent.send_text(second.model_dump_json())
+            acked: set[str] = set()
+            while acked != {first.sighting_id, second.sighting_id}:
+                acked |= set(protocol.Ack.model_validate_json(agent.receive_text()).sighting_ids)
+            # A resend after a lost ack is acknowledged again and stored once.
+            agent.send_text(first.model_dump_json())
+            assert protocol.Ack.model_validate_json(agent.receive_text()).sighting_ids == [first.sighting_id]
+        seen: dict[str, dict[str, object]] = {}
+        while not (
+            first.sighting_id in seen
+            and seen[first.sighting_id]["has_snapshot"]
+            and second.sighting_id in seen
+        ):
+            message = json.loads(live.receive_text())
+            if message["type"] == "sighting":
+                seen[message["data"]["id"]] = message["data"]
+
+    page = client.get("/api/sightings").json()
+    assert page["total"] == 2
+    stored = client.get(f"/api/sightings/{first.sighting_id}").json()
+    assert stored["score"] == 0.9 and stored["status"] == "new" and stored["has_snapshot"]
+    assert stored["position"]["lat_deg"] is not None and stored["position"]["uncertainty_m"] > 0
+    snap = client.get(f"/api/sightings/{first.sighting_id}/snapshot.jpg")
+    assert snap.status_code == 200 and snap.headers["content-type"] == "image/jpeg" and snap.content == JPEG
+    assert client.get(f"/api/sightings/{second.sighting_id}/snapshot.jpg").status_code == 404
+
+
+def test_malformed_agent_messages_are_counted_not_fatal(client: TestClient, station: GroundStation) -> None:
+    good = sighting()
+    with client.websocket_connect("/ws/agent") as agent:
+        agent.send_text('{"type": "sighting", "nonsense": 1}')
+        agent.send_bytes(b"\x00\x00\xff\xffshort")
+        agent.send_text(good.model_dump_json())
+        assert protocol.Ack.model_validate_json(agent.receive_text()).sighting_ids == [good.sighting_id]
+    assert station.agent_counters.malformed == 2
+
+
+def test_filters_sorting_and_pagination(client: TestClient, station: GroundStation) -> None:
+    t0 = time.time() - 100
+    _ingest(
+        station,
+        sighting(1, score=0.5, capture_time=t0, sighting_id="aaaaaaaa", lat=47.0, lon=8.0),
+        sighting(1, score=0.9, capture_time=t0 + 10, sighting_id="bbbbbbbb", lat=47.5, lon=8.5),
+        sighting(2, score=0.7, capture_time=t0 + 20, sighting_id="cccccccc", lat=None, lon=None),
+    )
+    ids = lambda r: [s["id"] for s in r.json()["items"]]  # noqa: E731
+    assert ids(client.get("/api/sightings", params={"sort": "time"})) == ["aaaaaaaa", "bbbbbbbb", "cccccccc"]
+    assert ids(client.get("/api/sightings", params={"sort": "-score"})) == [
+        "bbbbbbbb",
+        "cccccccc",
+        "aaaaaaaa",
+    ]
+    assert ids(client.get("/api/sightings", params={"drone": 2})) == ["cccccccc"]
+    assert ids(client.get("/api/sightings", params={"min_score": 0.6, "sort": "time"})) == [
+        "bbbbbbbb",
+        "cccccccc",
+    ]
+    since = datetime.fromtimestamp(t0 + 5, UTC).isoformat()
+    assert ids(client.get("/api/sightings", params={"since": since, "sort": "time"})) == [
+        "bbbbbbbb",
+        "cccccccc",
+    ]
+    assert ids(client.get("/api/sightings", params={"bbox": "7.9,46.9,8.1,47.1"})) == ["aaaaaaaa"]
+    page = client.get("/api/sightings", params={"sort": "time", "limit": 1, "offset": 1}).json()
+    assert page["total"] == 3 and [s["id"] for s in page["items"]] == ["bbbbbbbb"]
+    bad = client.get("/api/sightings", params={"bbox": "1,2,3"})
+    assert bad.status_code == 400 and "bbox" in bad.json()["message"]
+    assert client.get("/api/sightings", params={"limit": 0}).status_code == 422
+
+
+def test_review_records_reviewer_and_is_broadcast(client: TestClient, station: GroundStation) -> None:
+    _ingest(station, sighting(sighting_id="dddddddd"))
+    with client.websocket_connect("/ws/live") as live:
+        live.receive_json()
+        r = client.patch("/api/sightings/dddddddd", json={"status": "confirmed", "note": "red jacket"})
+        assert r.status_code == 200, r.text
+        body = r.json()
+        assert body["status"] == "confirmed" and body["note"] == "red jacket" and body["reviewer"] == "demo"
+        while True:
+            message = json.loads(live.receive_text())
+            if message["type"] == "sighting":
+                assert message["data"]["status"] == "confirmed"
+                break
+    assert client.get("/api/sightings", params={"status": "confirmed"}).json()["total"] == 1
+    assert client.get("/api/sightings", params={"status": "new"}).json()["total"] == 0
+    assert client.patch("/api/sightings/dddddddd", json={"status": "lost"}).status_code == 422
+    missing = client.patch("/api/sightings/nosuchid", json={"status": "found"})
+    assert missing.status_code == 404 and "nosuchid" in missing.json()["message"]
+
+
+def test_frames_reach_browsers_as_binary_and_detections(client: TestClient) -> None:
+    meta = protocol.FrameMeta(
+        drone_id=3, frame_id=7, capture_time=time.time(), width=640, height=480, pose=None,
+        detections=[protocol.Detection(x1=1, y1=2, x2=3, y2=4, score=0.5, detector="ssdlite")],
+    )  # fmt: skip
+    with client.websocket_connect("/ws/live") as live:
+        live.receive_json()
+        with client.websocket_connect("/ws/agent") as agent:
+            agent.send_bytes(protocol.pack_binary(meta, JPEG))
+            got_frame = got_detections = False
+            while not (got_frame and got_detections):
+                message = live.receive()
+                if message.get("bytes"):
+                    header, jpeg = protocol.unpack_binary(message["bytes"])
+                    assert isinstance(header, protocol.FrameMeta) and header.frame_id == 7 and jpeg == JPEG
+                    got_frame = True
+                elif message.get("text"):
+                    data = json.loads(message["text"])
+                    if data["type"] == "detections":
+                        assert data["data"]["drone"] == 3 and len(data["data"]["detections"]) == 1
+                        got_detections = True
