@@ -1,9 +1,10 @@
 """The drone agent's process: stages started in order and stopped in reverse.
 
-    flight loop (own thread, fixed rate)  ->  snapshot()  ->  link (own thread)  ->  ground station
+    flight loop (own thread, fixed rate)  ->  snapshot()  ->  MAVLink link (own thread)  ->  GCS
+    camera/detector  ->  uplink (own thread: frames, sightings via the on-disk spool)   ->  GCS
 
 The flight loop never waits for anything else: the link reads frozen snapshots and hands requests
-back through the loop's small setters, which the next tick picks up.
+back through ``FlightLoop.call_soon``, which the next tick runs on the loop's own thread.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import math
 import signal
 import threading
 import time
+from concurrent.futures import Future
 from types import FrameType
 
 from drone_agent.config import AgentSettings
@@ -21,17 +23,21 @@ from drone_agent.control.loop import (
     FlightLoop,
     FlightMode,
     LoopStats,
-    Severity,
     run_fixed_rate,
 )
 from drone_agent.errors import StartupError
-from drone_agent.link.mavlink import MavlinkEndpoint
+from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint
+from drone_agent.link.params import ParamStore
+from drone_agent.link.signing import load_key
 from drone_agent.link.telemetry import LinkStage
 from drone_agent.sensors.base import FlightHardware
 
 log = logging.getLogger(__name__)
 
 SUPERVISOR_PERIOD_S = 0.1
+
+
+EARTH_RADIUS_M = 6_371_000.0
 
 
 def build_hardware(settings: AgentSettings) -> FlightHardware:
@@ -71,6 +77,33 @@ class FlightStage:
             log.info("flight loop: %.1f Hz, period p99 %.2f ms", self.stats.rate_hz, self.stats.period_p99_ms)
 
 
+class SimGps:
+    """The simulator's true position as a GPS fix around a configured launch point."""
+
+    def __init__(self, hardware: FlightHardware, home: GlobalFix) -> None:
+        from drone_agent.sim.hardware import SimHardware
+
+        assert isinstance(hardware, SimHardware)
+        self.hardware = hardware
+        self.home_fix = home
+
+    def fix(self) -> GlobalFix:
+        t = self.hardware.truth()
+        north, east, down = t.position_ned_m
+        lat0 = math.radians(self.home_fix.lat_deg)
+        return GlobalFix(
+            lat_deg=self.home_fix.lat_deg + math.degrees(north / EARTH_RADIUS_M),
+            lon_deg=self.home_fix.lon_deg + math.degrees(east / (EARTH_RADIUS_M * math.cos(lat0))),
+            alt_msl_m=self.home_fix.alt_msl_m - down,
+            relative_alt_m=-down,
+            velocity_ned_mps=t.velocity_ned_mps,
+            heading_cdeg=round(math.degrees(t.yaw_rad) % 360.0 * 100) % 36000,
+        )
+
+    def home(self) -> GlobalFix:
+        return self.home_fix
+
+
 class DemoPilot:
     """In the simulator: arm once calibrated, climb to hover and sway gently so the attitude is visible."""
 
@@ -80,15 +113,21 @@ class DemoPilot:
     def __init__(self, flight: FlightLoop) -> None:
         self.flight = flight
         self.started: float | None = None
+        self._arming: Future[tuple[bool, str]] | None = None
 
     def step(self, now_s: float) -> None:
         state = self.flight.snapshot()
         if not state.armed:
-            if state.mode != FlightMode.CALIBRATING and state.health.gyro_calibrated:
-                ok, _reason = self.flight.request_arm()
+            if self._arming is not None and self._arming.done():
+                ok, _reason = self._arming.result()
+                self._arming = None
                 if ok:
                     self.started = now_s
                     self.flight.set_setpoints(altitude_m=self.HOVER_M)
+            elif (
+                self._arming is None and state.mode != FlightMode.CALIBRATING and state.health.gyro_calibrated
+            ):
+                self._arming = self.flight.call_soon(self.flight.request_arm)
             return
         if self.started is None:
             return
@@ -104,36 +143,66 @@ class DemoPilot:
 class Agent:
     def __init__(self, settings: AgentSettings) -> None:
         self.settings = settings
+        self.signing_key = load_key(settings.signing_key_file) if settings.signing_key_file else None
+        self.params = ParamStore(
+            settings.params_file or settings.data_dir / "params.json",
+            defaults={"SR_ATT_HZ": settings.attitude_hz},
+        )
         self.hardware = build_hardware(settings)
-        self.flight = FlightLoop(FlightConfig(), self.hardware)
+        self.flight = FlightLoop(FlightConfig(rate_hz=self.params.get("LOOP_RATE")), self.hardware)
+        current = self.flight.gains()
+        for name, value in self.params.gains().items():  # before the loop runs: no race
+            if value != current[name]:
+                self.flight.set_gain(name, value)
         self.flight_stage = FlightStage(self.flight, self.flight.config.rate_hz)
+        self.gps: SimGps | None = None
+        if settings.sim:
+            home = GlobalFix(
+                settings.sim_home_lat_deg, settings.sim_home_lon_deg, settings.sim_home_alt_m, 0.0
+            )
+            self.gps = SimGps(self.hardware, home)
         self.endpoint = MavlinkEndpoint(settings.mavlink, settings.system_id)
         self.link = LinkStage(
-            self.endpoint, self.flight, heartbeat_hz=settings.heartbeat_hz, attitude_hz=settings.attitude_hz
+            self.endpoint,
+            self.flight,
+            self.params,
+            heartbeat_hz=settings.heartbeat_hz,
+            position=self.gps.fix if self.gps else None,
+            home=self.gps.home if self.gps else None,
         )
-        self.pilot = DemoPilot(self.flight) if settings.sim else None
+        self.pilot = DemoPilot(self.flight) if settings.sim and settings.sim_autopilot else None
         self.stopping = threading.Event()
 
     def run(self) -> int:
         self.endpoint.open()
+        if self.signing_key is not None:
+            self.endpoint.enable_signing(self.signing_key)
+        if self.settings.tlog is not None:
+            self.endpoint.record(self.settings.tlog)
         self.flight_stage.start()
         self.link.start()
-        log.info("agent %d up: MAVLink %s", self.settings.system_id, self.settings.mavlink)
+        log.info(
+            "agent %d up: MAVLink %s%s",
+            self.settings.system_id,
+            self.settings.mavlink,
+            " (signed)" if self.signing_key else "",
+        )
         try:
             while not self.stopping.wait(SUPERVISOR_PERIOD_S):
                 if self.pilot is not None:
                     self.pilot.step(time.monotonic())
-                for event in self.flight.drain_events():
-                    log.log(
-                        logging.WARNING if event.severity is not Severity.INFO else logging.INFO,
-                        "flight: %s",
-                        event.text,
-                    )
         finally:
             self.link.stop()
             self.flight_stage.stop()
             self.endpoint.close()
-            log.info("agent stopped")
+            c = self.endpoint.counters
+            log.info(
+                "agent stopped: MAVLink sent %d, received %d, malformed %d, refused unsigned %d",
+                c.sent,
+                c.received,
+                c.malformed,
+                c.signing_refused,
+            )
         return 0
 
     def request_stop(self, signum: int, _frame: FrameType | None) -> None:

@@ -5,6 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+FLAGS = (
+    "sim", "mavlink", "system_id", "gcs", "seed", "data_dir", "params_file", "signing_key_file", "tlog",
+    "sim_autopilot", "frame_hz",
+)  # fmt: skip
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.description = (
@@ -21,6 +26,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--gcs", help="ground station URL for frames and detections, e.g. http://127.0.0.1:8000"
     )
     parser.add_argument("--seed", type=int, help="simulator seed")
+    parser.add_argument(
+        "--data-dir", type=Path, help="parameters and the sighting spool live here (default data/agent)"
+    )
+    parser.add_argument("--params-file", type=Path, help="parameter file (default DATA_DIR/params.json)")
+    parser.add_argument(
+        "--signing-key-file",
+        type=Path,
+        help="MAVLink 2 signing key: 32 raw bytes or 64 hex characters; unsigned PARAM_SET and commands "
+        "are then refused (make one: python -c 'import secrets; print(secrets.token_hex(32))' > key)",
+    )
+    parser.add_argument("--tlog", type=Path, help="record the MAVLink link to this .tlog")
+    parser.add_argument(
+        "--sim-autopilot",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="in the simulator, arm and fly a demo pattern on its own (default on; off waits for commands)",
+    )
+    parser.add_argument("--frame-hz", type=float, help="frames streamed to the GCS per second (default 5)")
     parser.add_argument("--config", type=Path, help="TOML file with an [agent] table")
 
 
@@ -28,5 +51,5 @@ def run(args: argparse.Namespace) -> int:
     from drone_agent.agent import run_agent
     from drone_agent.config import AgentSettings
 
-    flags = {k: getattr(args, k) for k in ("sim", "mavlink", "system_id", "gcs", "seed")}
+    flags = {k: getattr(args, k) for k in FLAGS}
     return run_agent(AgentSettings.load(args.config, flags))

@@ -18,6 +18,7 @@ failures → disarm; sonar invalid → hold the collective and warn.
 from __future__ import annotations
 
 import math
+import os
 import queue
 import threading
 import time
@@ -655,18 +656,30 @@ def stats_from(periods_s: list[float], tick_s: list[float], nominal_s: float, el
     )
 
 
+def try_realtime_priority(priority: int = 10) -> bool:
+    """Ask for SCHED_FIFO for the calling thread (Linux, needs CAP_SYS_NICE); False if refused."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError):
+        return False
+    return True
+
+
 def run_fixed_rate(
     loop: Tickable,
     rate_hz: float,
     stop: threading.Event,
     clock: Callable[[], float] = time.monotonic,
     max_samples: int = 200_000,
+    spin_s: float = 0.0005,
 ) -> LoopStats:
     """Call ``loop.tick(clock())`` every 1/rate_hz s until ``stop`` is set; returns period statistics.
 
     Deadlines are absolute (start + k·period) so jitter does not accumulate; after an overrun of
     more than one period the schedule restarts from now instead of bursting to catch up. Waiting
-    uses ``stop.wait(timeout)`` so a stop request is seen within one period.
+    uses ``stop.wait(timeout)`` so a stop request is seen within one period; the wait ends
+    ``spin_s`` early and the last stretch is polled, which absorbs the scheduler's wake-up latency
+    (at the cost of ``spin_s`` of CPU per period).
     """
     period = 1.0 / rate_hz
     periods: deque[float] = deque(maxlen=max_samples)
@@ -677,7 +690,9 @@ def run_fixed_rate(
     while not stop.is_set():
         now = clock()
         if now < next_s:
-            stop.wait(next_s - now)
+            remaining = next_s - now
+            if remaining > spin_s:
+                stop.wait(remaining - spin_s)
             continue
         if last_start is not None:
             periods.append(now - last_start)

@@ -2,17 +2,20 @@
 
 The agent speaks first (standard clients wait for a heartbeat), identifies itself as component 1 of a
 quadrotor autopilot, and never blocks: every receive has a timeout, and a malformed packet is counted
-and dropped.
+and dropped. The same :func:`read_tlog` reads back what :meth:`MavlinkEndpoint.record` wrote, so tests
+can replay a session.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from pathlib import Path
+from typing import IO, Any, Protocol
 
 from drone_agent.errors import StartupError
 
@@ -25,17 +28,34 @@ mavlink2 = mavutil.mavlink
 log = logging.getLogger(__name__)
 
 AUTOPILOT_COMPONENT_ID = 1  # MAVSDK treats only component 1 as an autopilot
+TEXT_CHUNK = 50  # STATUSTEXT text[50]
+
+# Messages a signed link accepts only when correctly signed: everything that changes the vehicle.
+PROTECTED_MESSAGES = frozenset(
+    {
+        mavlink2.MAVLINK_MSG_ID_PARAM_SET,
+        mavlink2.MAVLINK_MSG_ID_COMMAND_LONG,
+        mavlink2.MAVLINK_MSG_ID_COMMAND_INT,
+        mavlink2.MAVLINK_MSG_ID_PARAM_EXT_SET,
+        mavlink2.MAVLINK_MSG_ID_SET_MODE,
+        mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+        mavlink2.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+        mavlink2.MAVLINK_MSG_ID_MANUAL_CONTROL,
+    }
+)
 
 
 class AttitudeSource(Protocol):
     """What the link needs from the flight loop's latest snapshot."""
 
-    time_s: float
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
-    rate_body_rps: tuple[float, float, float]
-    armed: bool
+    @property
+    def roll_rad(self) -> float: ...
+    @property
+    def pitch_rad(self) -> float: ...
+    @property
+    def yaw_rad(self) -> float: ...
+    @property
+    def rate_body_rps(self) -> tuple[float, float, float]: ...
 
 
 @dataclass
@@ -44,15 +64,54 @@ class LinkCounters:
     received: int = 0
     malformed: int = 0
     send_errors: int = 0
+    signing_refused: int = 0
 
 
 @dataclass
 class Stream:
-    """A message sent at a fixed interval; ``next_due`` is on the link's monotonic clock."""
+    """A message sent at a fixed interval (0 = off); ``next_due`` is on the link's monotonic clock."""
 
     interval_s: float
     send: Callable[[], None]
     next_due: float = 0.0
+
+
+def encode_param(value: float, is_int: bool) -> tuple[float, int]:
+    """PARAM_VALUE's float and type. Integers are sent bytewise (the int32's bits in the float), as
+    MAVSDK and QGroundControl read them from an autopilot that says PARAM_ENCODE_BYTEWISE."""
+    if is_int:
+        (as_float,) = struct.unpack("<f", struct.pack("<i", int(value)))
+        return float(as_float), int(mavlink2.MAV_PARAM_TYPE_INT32)
+    return float(value), int(mavlink2.MAV_PARAM_TYPE_REAL32)
+
+
+_INT_TYPES = {
+    mavlink2.MAV_PARAM_TYPE_UINT8,
+    mavlink2.MAV_PARAM_TYPE_INT8,
+    mavlink2.MAV_PARAM_TYPE_UINT16,
+    mavlink2.MAV_PARAM_TYPE_INT16,
+    mavlink2.MAV_PARAM_TYPE_UINT32,
+    mavlink2.MAV_PARAM_TYPE_INT32,
+}
+
+
+def decode_param(value: float, param_type: int) -> float:
+    """The number a PARAM_SET carries: bytewise for integer types, the float itself otherwise."""
+    if param_type in _INT_TYPES:
+        (as_int,) = struct.unpack("<i", struct.pack("<f", value))
+        return float(as_int)
+    return float(value)
+
+
+def param_id_text(raw: str | bytes) -> str:
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else raw
+    return text.split("\x00", 1)[0]
+
+
+def text_chunks(text: str) -> list[str]:
+    """STATUSTEXT carries 50 characters; longer texts go out as numbered chunks."""
+    data = text.encode("ascii", "replace").decode()
+    return [data[i : i + TEXT_CHUNK] for i in range(0, max(len(data), 1), TEXT_CHUNK)]
 
 
 @dataclass
@@ -64,6 +123,8 @@ class MavlinkEndpoint:
     boot_monotonic: float = field(default_factory=time.monotonic)
     counters: LinkCounters = field(default_factory=LinkCounters)
     _conn: Any = None
+    _tlog: IO[bytes] | None = None
+    _text_id: int = 0
 
     def open(self) -> None:
         try:
@@ -82,10 +143,40 @@ class MavlinkEndpoint:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
 
     @property
     def mav(self) -> Any:
         return self._conn.mav
+
+    def enable_signing(self, key: bytes) -> None:
+        """MAVLink 2 signing with a shared 32-byte key: everything sent is signed; PARAM_SET and
+        commands that arrive unsigned or wrongly signed are refused and counted."""
+        if len(key) != 32:
+            raise StartupError(f"a MAVLink signing key is 32 bytes, got {len(key)}")
+
+        def allow_unsigned(_mav: Any, msg_id: int) -> bool:
+            if msg_id in PROTECTED_MESSAGES:
+                self.counters.signing_refused += 1
+                return False
+            return True
+
+        self._conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned)
+
+    def record(self, path: Path) -> None:
+        """Write both directions of the link to a ``.tlog`` (big-endian µs timestamp + packet)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._tlog = path.open("ab")
+        # Sends come through pymavlink's send callback; receives are logged by ``receive`` (pymavlink's
+        # own ``logfile`` is skipped by its UDP reader).
+        self._conn.mav.set_send_callback(self._log)
+
+    def _log(self, msg: Any) -> None:
+        if self._tlog is not None:
+            usec = int(time.time() * 1.0e6) & ~3
+            self._tlog.write(struct.pack(">Q", usec) + msg.get_msgbuf())
 
     def time_boot_ms(self) -> int:
         return int((time.monotonic() - self.boot_monotonic) * 1000) & 0xFFFFFFFF
@@ -105,15 +196,18 @@ class MavlinkEndpoint:
         while True:
             try:
                 msg = self._conn.recv_match(blocking=True, timeout=max(0.0, deadline - time.monotonic()))
-            except (OSError, ValueError, IndexError, TypeError, mavutil.mavlink.MAVError):
+            except (OSError, ValueError, IndexError, TypeError, struct.error, mavutil.mavlink.MAVError):
                 self.counters.malformed += 1
                 msg = None
             if msg is None:
                 break
             if msg.get_type() == "BAD_DATA":
-                self.counters.malformed += 1
+                # A refused signature was counted by the signing callback; anything else is malformed.
+                if "signature" not in str(getattr(msg, "reason", "")).lower():
+                    self.counters.malformed += 1
             else:
                 self.counters.received += 1
+                self._log(msg)
                 messages.append(msg)
             if time.monotonic() >= deadline:
                 break
@@ -121,7 +215,7 @@ class MavlinkEndpoint:
 
     # --- messages ---------------------------------------------------------------------------
 
-    def send_heartbeat(self, armed: bool, system_status: int) -> None:
+    def send_heartbeat(self, armed: bool, system_status: int, custom_mode: int = 0) -> None:
         base_mode = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if armed:
             base_mode |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
@@ -130,7 +224,7 @@ class MavlinkEndpoint:
                 mavlink2.MAV_TYPE_QUADROTOR,
                 mavlink2.MAV_AUTOPILOT_GENERIC,
                 base_mode,
-                0,
+                custom_mode,
                 system_status,
             )
         )
@@ -148,3 +242,177 @@ class MavlinkEndpoint:
                 r,
             )
         )
+
+    def send_distance(self, distance_m: float | None, min_m: float, max_m: float) -> None:
+        """The downward ultrasonic range; an invalid reading goes out with signal_quality 1."""
+        cm = round(distance_m * 100) if distance_m is not None else round(max_m * 100) + 1
+        quality = 0 if distance_m is not None else 1
+        self.send(
+            lambda mav: mav.distance_sensor_send(
+                self.time_boot_ms(),
+                round(min_m * 100),
+                round(max_m * 100),
+                max(0, min(65535, cm)),
+                mavlink2.MAV_DISTANCE_SENSOR_ULTRASOUND,
+                0,
+                mavlink2.MAV_SENSOR_ROTATION_PITCH_270,
+                0,
+                signal_quality=quality,
+            )
+        )
+
+    def send_global_position(self, fix: GlobalFix) -> None:
+        self.send(
+            lambda mav: mav.global_position_int_send(
+                self.time_boot_ms(),
+                round(fix.lat_deg * 1e7),
+                round(fix.lon_deg * 1e7),
+                round(fix.alt_msl_m * 1000),
+                round(fix.relative_alt_m * 1000),
+                round(fix.velocity_ned_mps[0] * 100),
+                round(fix.velocity_ned_mps[1] * 100),
+                round(fix.velocity_ned_mps[2] * 100),
+                fix.heading_cdeg,
+            )
+        )
+
+    def send_home(self, home: GlobalFix) -> None:
+        self.send(
+            lambda mav: mav.home_position_send(
+                round(home.lat_deg * 1e7),
+                round(home.lon_deg * 1e7),
+                round(home.alt_msl_m * 1000),
+                0.0,
+                0.0,
+                0.0,
+                [1.0, 0.0, 0.0, 0.0],
+                0.0,
+                0.0,
+                0.0,
+                time_usec=int(time.time() * 1e6),
+            )
+        )
+
+    def send_sys_status(self, sensors: SensorBits, battery_v: float | None, battery_pct: int) -> None:
+        c = self.counters
+        mv = round(battery_v * 1000) if battery_v is not None else 0xFFFF
+        self.send(
+            lambda mav: mav.sys_status_send(
+                sensors.present,
+                sensors.enabled,
+                sensors.healthy,
+                0,
+                min(mv, 0xFFFF),
+                -1,
+                battery_pct,
+                0,
+                min(c.malformed, 0xFFFF),  # errors_comm: malformed packets dropped
+                min(c.signing_refused, 0xFFFF),  # errors_count1: refused for missing/bad signature
+                min(c.send_errors, 0xFFFF),  # errors_count2: sends that failed
+                0,
+                0,
+            )
+        )
+
+    def send_pid_tuning(
+        self, axis: int, desired: float, achieved: float, ff: float, p: float, i: float, d: float
+    ) -> None:
+        self.send(lambda mav: mav.pid_tuning_send(axis, desired, achieved, ff, p, i, d))
+
+    def send_statustext(self, severity: int, text: str) -> None:
+        chunks = text_chunks(text)
+        if len(chunks) == 1:
+            self.send(lambda mav: mav.statustext_send(severity, chunks[0].encode()))
+            return
+        self._text_id = self._text_id % 0xFFFF + 1
+        text_id = self._text_id
+        for seq, chunk in enumerate(chunks):
+
+            def build(mav: Any, c: str = chunk, s: int = seq) -> None:
+                mav.statustext_send(severity, c.encode(), id=text_id, chunk_seq=s)
+
+            self.send(build)
+
+    def send_param_value(self, param_id: str, value: float, is_int: bool, count: int, index: int) -> None:
+        wire, param_type = encode_param(value, is_int)
+        self.send(lambda mav: mav.param_value_send(param_id.encode(), wire, param_type, count, index))
+
+    def send_param_error(self, target: tuple[int, int], param_id: str, index: int, error: int) -> None:
+        self.send(lambda mav: mav.param_error_send(target[0], target[1], param_id.encode(), index, error))
+
+    def send_command_ack(
+        self, command: int, result: int, target: tuple[int, int], result_param2: int = 0
+    ) -> None:
+        self.send(
+            lambda mav: mav.command_ack_send(
+                command, result, 0, result_param2, target_system=target[0], target_component=target[1]
+            )
+        )
+
+    def send_autopilot_version(self, version: tuple[int, int, int], uid: int) -> None:
+        capabilities = (
+            mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        )
+        sw = (
+            (version[0] << 24) | (version[1] << 16) | (version[2] << 8) | 0xFF
+        )  # FIRMWARE_VERSION_TYPE_OFFICIAL
+        self.send(
+            lambda mav: mav.autopilot_version_send(
+                capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid
+            )
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class GlobalFix:
+    """A WGS84 position: degrees, metres above mean sea level and above home, NED velocity m/s."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_msl_m: float
+    relative_alt_m: float
+    velocity_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    heading_cdeg: int = 0xFFFF
+
+
+@dataclass(frozen=True, slots=True)
+class SensorBits:
+    present: int
+    enabled: int
+    healthy: int
+
+
+S = mavlink2  # short alias for the sensor bit names below
+SENSOR_GYRO = S.MAV_SYS_STATUS_SENSOR_3D_GYRO
+SENSOR_ACCEL = S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+SENSOR_RANGE = S.MAV_SYS_STATUS_SENSOR_LASER_POSITION  # MAVLink's rangefinder bit (no ultrasonic one)
+SENSOR_AHRS = S.MAV_SYS_STATUS_AHRS
+SENSOR_MOTORS = S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+SENSOR_BATTERY = S.MAV_SYS_STATUS_SENSOR_BATTERY
+SENSOR_GPS = S.MAV_SYS_STATUS_SENSOR_GPS
+
+
+def read_tlog(path: Path) -> Iterator[Any]:
+    """Every message in a ``.tlog``, in order; a truncated tail ends the iteration, never raises."""
+    conn = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:
+        while True:
+            try:
+                msg = conn.recv_match(blocking=False)
+            except (mavutil.mavlink.MAVError, struct.error, ValueError):
+                continue
+            if msg is None:
+                return
+            if msg.get_type() != "BAD_DATA":
+                yield msg
+    finally:
+        conn.close()
+
+
+def connect_peer(connection: str, system_id: int = 255, component_id: int = 190) -> Any:
+    """A plain pymavlink peer (tests, benchmarks, tools), MAVLink 2."""
+    conn = mavutil.mavlink_connection(connection, source_system=system_id, source_component=component_id)
+    conn.mav.robust_parsing = True
+    return conn

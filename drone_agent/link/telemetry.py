@@ -1,7 +1,12 @@
 """The link stage: streams telemetry at fixed rates and serves what the ground sends, in one thread.
 
-It reads the flight loop only through ``snapshot()`` (a frozen copy) and talks back only through the
-loop's thread-safe requests, so a slow or dead link never delays a control tick.
+It reads the flight loop only through ``snapshot()`` (a frozen copy) and talks back only through
+``call_soon`` (run on the loop's thread at its next tick) and ``note_link_alive``, so a slow or dead
+link never delays a control tick. Flight events are drained on the loop's thread too, and go to the
+ground as STATUSTEXT.
+
+The heartbeat comes from this thread because it is the one that sees the faults: a flight loop that
+stopped ticking shows as MAV_STATE_EMERGENCY, failsafes and sensor faults as MAV_STATE_CRITICAL.
 """
 
 from __future__ import annotations
@@ -9,66 +14,325 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any, Protocol
 
-from drone_agent.link.mavlink import AttitudeSource, MavlinkEndpoint, Stream, mavlink2
+from drone_agent.control.loop import FlightEvent, FlightMode, Severity, VehicleState
+from drone_agent.link import mavlink as ml
+from drone_agent.link.commands import CommandHandler, CommandLong, FlightCommands
+from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint, SensorBits, Stream, mavlink2
+from drone_agent.link.params import BY_ID, INDEX, PARAMETERS, ParamDef, ParamStore, ParamType
 
 log = logging.getLogger(__name__)
 
 MAX_RECEIVE_WAIT_S = 0.02
+EVENT_POLL_S = 0.1
+LOOP_STALL_S = 0.5  # a snapshot this old means the flight loop has stopped
+PARAMS_PER_STEP = 8  # PARAM_REQUEST_LIST answers are paced, not burst
+SONAR_RANGE_M = (0.02, 4.0)  # HC-SR04
+VERSION = (0, 1, 0)
+
+MODE_NUMBERS = {mode: i for i, mode in enumerate(FlightMode)}
+SEVERITY = {
+    Severity.INFO: mavlink2.MAV_SEVERITY_INFO,
+    Severity.WARNING: mavlink2.MAV_SEVERITY_WARNING,
+    Severity.CRITICAL: mavlink2.MAV_SEVERITY_CRITICAL,
+}
+PID_AXES = (  # (mask bit, snapshot key, PID_TUNING axis)
+    (1, "roll", mavlink2.PID_TUNING_ROLL),
+    (2, "pitch", mavlink2.PID_TUNING_PITCH),
+    (4, "yaw", mavlink2.PID_TUNING_YAW),
+    (8, "alt", mavlink2.PID_TUNING_POS_DOWN),
+)
+STREAM_IDS = {
+    "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    "DISTANCE_SENSOR": mavlink2.MAVLINK_MSG_ID_DISTANCE_SENSOR,
+    "GLOBAL_POSITION_INT": mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    "SYS_STATUS": mavlink2.MAVLINK_MSG_ID_SYS_STATUS,
+    "PID_TUNING": mavlink2.MAVLINK_MSG_ID_PID_TUNING,
+}
 
 
-class FlightView(Protocol):
-    def snapshot(self) -> Any: ...
+class FlightView(FlightCommands, Protocol):
+    def snapshot(self) -> VehicleState: ...
 
     def note_link_alive(self, now_s: float) -> None: ...
 
+    def drain_events(self) -> list[FlightEvent]: ...
 
-def system_status(state: AttitudeSource) -> int:
+    def set_gain(self, name: str, value: float) -> None: ...
+
+
+def system_status(state: VehicleState, loop_stalled: bool) -> int:
+    if loop_stalled:
+        return int(mavlink2.MAV_STATE_EMERGENCY)
+    if state.mode == FlightMode.CALIBRATING:
+        return int(mavlink2.MAV_STATE_CALIBRATING)
+    if state.mode == FlightMode.FAILSAFE_LAND or not state.health.imu_ok:
+        return int(mavlink2.MAV_STATE_CRITICAL)
     return int(mavlink2.MAV_STATE_ACTIVE if state.armed else mavlink2.MAV_STATE_STANDBY)
 
 
+def sensor_bits(state: VehicleState, has_position: bool, loop_stalled: bool) -> SensorBits:
+    present = ml.SENSOR_GYRO | ml.SENSOR_ACCEL | ml.SENSOR_RANGE | ml.SENSOR_AHRS | ml.SENSOR_MOTORS
+    if state.battery_v is not None:
+        present |= ml.SENSOR_BATTERY
+    if has_position:
+        present |= ml.SENSOR_GPS
+    healthy = present
+    h = state.health
+    if not h.imu_ok or not h.gyro_calibrated:
+        healthy &= ~(ml.SENSOR_GYRO | ml.SENSOR_ACCEL)
+    if not h.sonar_ok:
+        healthy &= ~ml.SENSOR_RANGE
+    if loop_stalled or not h.imu_ok:
+        healthy &= ~(ml.SENSOR_AHRS | ml.SENSOR_MOTORS)
+    return SensorBits(present, present, healthy)
+
+
+def battery_percent(volts: float | None) -> int:
+    """4S pack, linear from 14.0 V (empty) to 16.8 V (full); -1 when unknown."""
+    if volts is None:
+        return -1
+    return max(0, min(100, round((volts - 14.0) / 2.8 * 100)))
+
+
 class LinkStage:
+    """MAVLink telemetry, parameters and commands for one endpoint.
+
+    ``position`` returns the current fix (simulator or GPS) or None; ``home`` the launch point.
+    ``on_param`` is told of every accepted parameter that the link does not apply itself
+    (detector and uplink settings).
+    """
+
     def __init__(
         self,
         endpoint: MavlinkEndpoint,
         flight: FlightView,
+        params: ParamStore,
         *,
-        heartbeat_hz: float,
-        attitude_hz: float,
+        heartbeat_hz: float = 1.0,
+        position: Callable[[], GlobalFix | None] | None = None,
+        home: Callable[[], GlobalFix | None] | None = None,
+        on_param: Callable[[ParamDef, float], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.endpoint = endpoint
         self.flight = flight
+        self.params = params
+        self.position = position or (lambda: None)
+        self.home = home or (lambda: None)
+        self.on_param = on_param
         self.clock = clock
-        self.streams = [
-            Stream(1.0 / heartbeat_hz, self._send_heartbeat),
-            Stream(1.0 / attitude_hz, self._send_attitude),
-        ]
+        self.heartbeat = Stream(1.0 / heartbeat_hz, self._send_heartbeat)
+        senders = {
+            "ATTITUDE": self._send_attitude,
+            "DISTANCE_SENSOR": self._send_distance,
+            "GLOBAL_POSITION_INT": self._send_position,
+            "SYS_STATUS": self._send_sys_status,
+            "PID_TUNING": self._send_pid_tuning,
+        }
+        rates = params.by_target("stream:")
+        self.streams: dict[str, Stream] = {
+            name: Stream(_interval(rates[name]), send) for name, send in senders.items()
+        }
+        self.commands = CommandHandler(
+            flight, endpoint.send_command_ack, self.send_text, self.send_message, self.set_message_interval
+        )
+        self._param_queue: deque[int] = deque()
+        self._events: Future[list[FlightEvent]] | None = None
+        self._next_event_poll = 0.0
+        self._state: VehicleState = flight.snapshot()
+        self._last_tick_time = self._state.time_s
+        self._last_tick_seen = clock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
+    # --- streams ------------------------------------------------------------------------------
+    @property
+    def loop_stalled(self) -> bool:
+        return self.clock() - self._last_tick_seen > LOOP_STALL_S
+
     def _send_heartbeat(self) -> None:
-        state = self.flight.snapshot()
-        self.endpoint.send_heartbeat(state.armed, system_status(state))
+        s = self._state
+        self.endpoint.send_heartbeat(s.armed, system_status(s, self.loop_stalled), MODE_NUMBERS[s.mode])
 
     def _send_attitude(self) -> None:
-        self.endpoint.send_attitude(self.flight.snapshot())
+        self.endpoint.send_attitude(self._state)
 
+    def _send_distance(self) -> None:
+        self.endpoint.send_distance(self._state.altitude_m, *SONAR_RANGE_M)
+
+    def _send_position(self) -> None:
+        fix = self.position()
+        if fix is not None:
+            self.endpoint.send_global_position(fix)
+
+    def _send_sys_status(self) -> None:
+        s = self._state
+        bits = sensor_bits(s, self.position() is not None, self.loop_stalled)
+        self.endpoint.send_sys_status(bits, s.battery_v, battery_percent(s.battery_v))
+
+    def _send_pid_tuning(self) -> None:
+        mask = round(self.params.get("GCS_PID_MASK"))
+        for bit, key, axis in PID_AXES:
+            c = self._state.pid.get(key)
+            if mask & bit and c is not None:
+                self.endpoint.send_pid_tuning(axis, c.desired, c.achieved, c.ff, c.p, c.i, c.d)
+
+    def send_text(self, severity: int, text: str) -> None:
+        self.endpoint.send_statustext(severity, text)
+
+    def send_message(self, msg_id: int) -> Callable[[], None] | None:
+        """REQUEST_MESSAGE: what sends ``msg_id`` once, or None when this autopilot has no such message."""
+        for name, stream_id in STREAM_IDS.items():
+            if stream_id == msg_id:
+                if name == "GLOBAL_POSITION_INT" and self.position() is None:
+                    return None
+                return self.streams[name].send
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
+            return self._send_heartbeat
+        if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return lambda: self.endpoint.send_autopilot_version(VERSION, uid=self.endpoint.system_id)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
+            home = self.home()
+            if home is None:
+                return None
+            return lambda: self.endpoint.send_home(home)
+        return None
+
+    def set_message_interval(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL: -1 stops a stream, 0 restores its configured rate."""
+        for name, stream_id in STREAM_IDS.items():
+            if stream_id == msg_id:
+                stream = self.streams[name]
+                if interval_us < 0:
+                    stream.interval_s = 0.0
+                elif interval_us == 0:
+                    stream.interval_s = _interval(self.params.by_target("stream:")[name])
+                else:
+                    stream.interval_s = interval_us / 1e6
+                stream.next_due = self.clock()
+                return True
+        return False
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _send_param(self, index: int) -> None:
+        d = PARAMETERS[index]
+        self.endpoint.send_param_value(
+            d.id, self.params.get(d.id), d.type is ParamType.INT, len(PARAMETERS), index
+        )
+
+    def _for_us(self, msg: Any) -> bool:
+        target_sys = getattr(msg, "target_system", 0)
+        target_comp = getattr(msg, "target_component", 0)
+        return target_sys in (0, self.endpoint.system_id) and target_comp in (0, ml.AUTOPILOT_COMPONENT_ID)
+
+    def _param_set(self, msg: Any) -> None:
+        param_id = ml.param_id_text(msg.param_id)
+        source = (msg.get_srcSystem(), msg.get_srcComponent())
+        definition = BY_ID.get(param_id)
+        if definition is None:
+            self.endpoint.send_param_error(source, param_id, -1, mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST)
+            self.send_text(mavlink2.MAV_SEVERITY_WARNING, f"param refused: unknown {param_id}")
+            return
+        value = ml.decode_param(msg.param_value, msg.param_type)
+        reason = self.params.set(param_id, value)
+        if reason is not None:
+            # The echo carries the unchanged value, so any client sees the set did not take.
+            self._send_param(INDEX[param_id])
+            self.endpoint.send_param_error(
+                source, param_id, INDEX[param_id], mavlink2.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+            )
+            self.send_text(mavlink2.MAV_SEVERITY_WARNING, f"param refused: {reason}")
+            log.warning("parameter refused: %s", reason)
+            return
+        self._apply(definition, value)
+        self._send_param(INDEX[param_id])
+        if definition.reboot:
+            self.send_text(mavlink2.MAV_SEVERITY_INFO, f"{param_id} applies at the next start")
+
+    def _apply(self, definition: ParamDef, value: float) -> None:
+        target = definition.target
+        if target.startswith("gain:"):
+            name = target.removeprefix("gain:")
+            self.flight.call_soon(lambda: self.flight.set_gain(name, value))
+        elif target.startswith("stream:"):
+            stream = self.streams[target.removeprefix("stream:")]
+            stream.interval_s = _interval(value)
+            stream.next_due = self.clock()
+        elif self.on_param is not None:
+            self.on_param(definition, value)
+
+    def _param_read(self, msg: Any) -> None:
+        index = int(msg.param_index)
+        param_id = ml.param_id_text(msg.param_id)
+        if index < 0:
+            index = INDEX.get(param_id, -1)
+        if 0 <= index < len(PARAMETERS):
+            self._send_param(index)
+        else:
+            source = (msg.get_srcSystem(), msg.get_srcComponent())
+            self.endpoint.send_param_error(
+                source, param_id, int(msg.param_index), mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+            )
+
+    # --- receive ------------------------------------------------------------------------------
     def handle(self, msg: Any) -> None:
-        if msg.get_type() == "HEARTBEAT" and msg.type == mavlink2.MAV_TYPE_GCS:
-            self.flight.note_link_alive(self.clock())
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink2.MAV_TYPE_GCS:
+                self.flight.note_link_alive(self.clock())
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_us(msg):
+                self.commands.handle(CommandLong.from_message(msg), self.clock())
+        elif kind == "PARAM_REQUEST_LIST":
+            if self._for_us(msg):
+                queued = set(self._param_queue)
+                self._param_queue.extend([i for i in range(len(PARAMETERS)) if i not in queued])
+        elif kind == "PARAM_REQUEST_READ":
+            if self._for_us(msg):
+                self._param_read(msg)
+        elif kind == "PARAM_SET" and self._for_us(msg):
+            self._param_set(msg)
+
+    def _forward_events(self, now: float) -> None:
+        if self._events is not None and self._events.done():
+            try:
+                events = self._events.result()
+            except Exception:
+                events = []
+            for event in events:
+                level = logging.INFO if event.severity is Severity.INFO else logging.WARNING
+                log.log(level, "flight: %s", event.text)
+                self.send_text(SEVERITY[event.severity], event.text)
+            self._events = None
+        if self._events is None and now >= self._next_event_poll:
+            # Drained on the loop's own thread: the deque is never read while the loop appends.
+            self._events = self.flight.call_soon(self.flight.drain_events)
+            self._next_event_poll = now + EVENT_POLL_S
 
     def step(self) -> None:
         """Send what is due, then wait for incoming messages until the next stream is due."""
         now = self.clock()
-        for stream in self.streams:
-            if now >= stream.next_due:
+        self._state = self.flight.snapshot()
+        if self._state.time_s != self._last_tick_time:
+            self._last_tick_time = self._state.time_s
+            self._last_tick_seen = now
+        for stream in (self.heartbeat, *self.streams.values()):
+            if stream.interval_s > 0 and now >= stream.next_due:
                 stream.send()
                 # Skip missed slots instead of bursting after a stall.
                 stream.next_due = max(stream.next_due + stream.interval_s, now)
-        wait = min(s.next_due for s in self.streams) - self.clock()
+        for _ in range(min(PARAMS_PER_STEP, len(self._param_queue))):
+            self._send_param(self._param_queue.popleft())
+        self.commands.poll(now)
+        self._forward_events(now)
+        due = [s.next_due for s in (self.heartbeat, *self.streams.values()) if s.interval_s > 0]
+        wait = min(due) - self.clock() if due else MAX_RECEIVE_WAIT_S
         for msg in self.endpoint.receive(min(max(wait, 0.0), MAX_RECEIVE_WAIT_S)):
             self.handle(msg)
 
@@ -88,3 +352,7 @@ class LinkStage:
             except Exception:  # the link must outlive any single bad message
                 log.exception("link step failed")
                 self._stop.wait(0.1)
+
+
+def _interval(rate_hz: float) -> float:
+    return 1.0 / rate_hz if rate_hz > 0 else 0.0
