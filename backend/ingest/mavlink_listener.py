@@ -57,6 +57,20 @@ class MavlinkListener:
         except OSError as e:
             raise StartupError(f"cannot listen for MAVLink on {self.connection}: {e.strerror or e}") from e
         self._conn.mav.robust_parsing = True
+        self._last_address: tuple[str, int] | None = None
+        self._conn.recv = self._recv
+
+    def _recv(self, n: int | None = None) -> bytes:
+        """pymavlink's UDP server keeps a set of clients but not who sent the last datagram; we need it
+        to answer each drone at its own address. (Senders put one message in each datagram.)"""
+        try:
+            data, address = self._conn.port.recvfrom(65535)
+        except BlockingIOError:
+            return b""
+        except ConnectionRefusedError:
+            return b""
+        self._last_address = address
+        return bytes(data)
 
     @property
     def mav(self) -> Any:
@@ -118,7 +132,7 @@ class MavlinkListener:
                 self.counters.malformed += 1
                 continue
             self.counters.received += 1
-            address = getattr(self._conn, "last_address", None)
+            address = self._last_address
             if address is not None and msg.get_srcSystem() != GCS_SYSTEM_ID:
                 self._addresses[msg.get_srcSystem()] = address
             try:

@@ -59,13 +59,15 @@ class FakeDrone:
                 if self.position is not None:
                     lat, lon, alt = self.position
                     self.conn.mav.global_position_int_send(
-                        int(now * 1000) % 2**32, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(alt * 1000),
-                        0, 0, 0, 9000,
+                        int(now * 1000) % 2**32, int(lat * 1e7), int(lon * 1e7),
+                        int(alt * 1000), int(alt * 1000), 0, 0, 0, 9000,
                     )  # fmt: skip
             msg = self.conn.recv_match(blocking=True, timeout=0.01)
-            if msg is None or self.mute:
+            if msg is None:
                 continue
             self.received.append(msg.get_type())
+            if self.mute:
+                continue
             self._answer(msg)
 
     def _send_param(self, name: str) -> None:
