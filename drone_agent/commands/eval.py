@@ -45,6 +45,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="tiled inference, e.g. 320x64 (default: whole frame only)",
     )
     parser.add_argument(
+        "--proposals",
+        type=int,
+        default=None,
+        metavar="CROP",
+        help="cascade: colour-anomaly proposals verified by the detector on CROP px crops",
+    )
+    parser.add_argument(
         "--no-whole-frame", action="store_true", help="with --tiles, skip the whole-frame pass"
     )
     parser.add_argument(
@@ -63,6 +70,7 @@ def evaluate_detector(
     detector_name: str,
     tiles: tuple[int, int] | None = None,
     whole_frame: bool = True,
+    proposals: int | None = None,
     threshold: float = 0.5,
     min_score: float = 0.05,
     threads: int = 1,
@@ -75,7 +83,7 @@ def evaluate_detector(
 
     from drone_agent.vision.detectors import create
     from drone_agent.vision.evaluate import ScoredBoxes, evaluate, load_dataset
-    from drone_agent.vision.tiling import TiledDetector
+    from drone_agent.vision.tiling import ProposalDetector, TiledDetector
 
     images = load_dataset(data)
     if limit:
@@ -83,6 +91,8 @@ def evaluate_detector(
     det = create(detector_name, threshold=min_score, threads=threads, **detector_config)
     if tiles is not None:
         det = TiledDetector(det, tile=tiles[0], overlap=tiles[1], whole_frame=whole_frame)
+    elif proposals is not None:
+        det = ProposalDetector(det, crop=proposals, whole_frame=whole_frame)
     found: list[ScoredBoxes] = []
     total_s = 0.0
     for im in images:
@@ -110,6 +120,7 @@ def evaluate_detector(
         "tiles": None
         if tiles is None
         else {"size": tiles[0], "overlap": tiles[1], "whole_frame": whole_frame},
+        "proposals": None if proposals is None else {"crop": proposals, "whole_frame": whole_frame},
         "ap50": r(rep.ap50),
         "precision": r(rep.precision),
         "recall": r(rep.recall),
@@ -131,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
         args.detector,
         tiles=args.tiles,
         whole_frame=not args.no_whole_frame,
+        proposals=args.proposals,
         threshold=args.threshold,
         min_score=args.min_score,
         threads=args.threads,

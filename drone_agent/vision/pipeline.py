@@ -276,6 +276,11 @@ def _vision_main(
     from drone_agent.vision.detectors import create
     from drone_agent.vision.tiling import TiledDetector
 
+    import cv2
+
+    # Decoding and encoding each stay on one core: OpenCV's own thread pool would otherwise spread
+    # them over the core that inference is using. (OpenCV-based detectors set their own count.)
+    cv2.setNumThreads(1)
     shm = shared_memory.SharedMemory(name=shm_name)
     out = SharedResult(shm, layout)
     try:

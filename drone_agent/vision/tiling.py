@@ -135,3 +135,99 @@ class TiledDetector(Detector):
 
     def close(self) -> None:
         self.inner.close()
+
+
+@dataclass(frozen=True, slots=True)
+class ProposalConfig:
+    crop: int = 96
+    """Side of the crop around each proposal, in frame pixels (magnified ~3x into the 300 px input)."""
+    max_proposals: int = 24
+    anomaly_quantile: float = 0.995
+    """Pixels whose colour distance from the frame's own statistics exceeds this quantile are anomalous."""
+    downscale: int = 4
+    """The anomaly map is computed on a frame this many times smaller (it only has to find blobs)."""
+
+
+def colour_anomaly_proposals(frame_bgr: Frame, cfg: ProposalConfig) -> list[tuple[int, int, float]]:
+    """(x, y, strength) centres of colour-anomalous blobs: the RX (Reed-Xiaoli) detector that SAR
+    image-review tools use, a Mahalanobis distance of each pixel's Lab colour from the frame's."""
+    import cv2
+
+    k = cfg.downscale
+    small = cv2.resize(
+        frame_bgr, (frame_bgr.shape[1] // k, frame_bgr.shape[0] // k), interpolation=cv2.INTER_AREA
+    )
+    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
+    mean = lab.mean(axis=0)
+    cov = np.cov(lab - mean, rowvar=False) + np.eye(3, dtype=np.float32) * 1e-3
+    d = lab - mean
+    rx = np.einsum("ij,jk,ik->i", d, np.linalg.inv(cov).astype(np.float32), d).reshape(small.shape[:2])
+    mask = (rx > np.quantile(rx, cfg.anomaly_quantile)).astype(np.uint8)
+    mask = cv2.dilate(mask, np.ones((3, 3), np.uint8))
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(mask)
+    blobs = []
+    for i in range(1, n):
+        x, y = centroids[i]
+        strength = float(
+            rx[stats[i, 1] : stats[i, 1] + stats[i, 3], stats[i, 0] : stats[i, 0] + stats[i, 2]].max()
+        )
+        blobs.append((int(x * k), int(y * k), strength))
+    blobs.sort(key=lambda b: -b[2])
+    return blobs[: cfg.max_proposals]
+
+
+class ProposalDetector(Detector):
+    """A cheaper cascade than full tiling: colour-anomaly proposals, each verified by the SSD on a
+    small crop (so magnified into the network input), plus an optional whole-frame pass."""
+
+    def __init__(
+        self,
+        detector: Detector,
+        crop: int = 96,
+        max_proposals: int = 24,
+        whole_frame: bool = True,
+        merge_iou: float = 0.5,
+    ) -> None:
+        super().__init__()
+        self.cfg = ProposalConfig(crop=crop, max_proposals=max_proposals)
+        self.whole_frame = whole_frame
+        self.merge_iou = merge_iou
+        self.inner = detector
+        self.name = f"{detector.name}-rx{crop}"
+        self.runtime = detector.runtime
+        self.threads = detector.threads
+        self.timer = detector.timer
+        self.crops_per_frame = 0
+
+    def detect(self, frame_bgr: Frame) -> list[Detection]:
+        h, w = frame_bgr.shape[:2]
+        c = min(self.cfg.crop, h, w)
+        with self.timer.stage("proposals"):
+            centres = colour_anomaly_proposals(frame_bgr, self.cfg)
+        boxes = []
+        for x, y, _ in centres:
+            x1 = int(np.clip(x - c // 2, 0, w - c))
+            y1 = int(np.clip(y - c // 2, 0, h - c))
+            boxes.append((x1, y1, x1 + c, y1 + c))
+        crops = [frame_bgr[y1:y2, x1:x2] for x1, y1, x2, y2 in boxes]
+        many = getattr(self.inner, "detect_many", None)
+        per_crop = many(crops) if many is not None else [self.inner.detect(cr) for cr in crops]
+        self.crops_per_frame = len(crops)
+        dets: list[Detection] = []
+        cut: list[bool] = []
+        for (x1, y1, _, _), crop_dets in zip(boxes, per_crop, strict=True):
+            for d in crop_dets:
+                is_cut = d.x1 <= 2 or d.y1 <= 2 or d.x2 >= c - 2 or d.y2 >= c - 2
+                dets.append(
+                    Detection(d.x1 + x1, d.y1 + y1, d.x2 + x1, d.y2 + y1, d.score, d.label, self.name)
+                )
+                cut.append(is_cut)
+        if self.whole_frame:
+            for d in self.inner.detect(frame_bgr):
+                dets.append(Detection(d.x1, d.y1, d.x2, d.y2, d.score, d.label, self.name))
+                cut.append(False)
+        with self.timer.stage("merge"):
+            return merge_detections(dets, cut, self.merge_iou)
+
+    def close(self) -> None:
+        self.inner.close()

@@ -10,7 +10,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drone_agent.vision.detectors.base import Detection, Detector, Frame
-from drone_agent.vision.tiling import TiledDetector, tile_grid, tile_starts
+from drone_agent.vision.tiling import (
+    ProposalConfig,
+    ProposalDetector,
+    TiledDetector,
+    colour_anomaly_proposals,
+    tile_grid,
+    tile_starts,
+)
 
 
 @given(st.integers(32, 2000), st.integers(32, 400), st.integers(0, 31))
@@ -84,3 +91,31 @@ def test_two_people_side_by_side_stay_two() -> None:
         np.zeros((300, 300, 3), np.uint8)
     )
     assert len(dets) == 2
+
+
+def test_colour_anomaly_proposal_finds_the_red_jacket() -> None:
+    rng = np.random.default_rng(1)
+    frame = np.clip(rng.normal(100, 8, (360, 640, 3)), 0, 255).astype(np.uint8)
+    frame[200:216, 400:408] = (0, 0, 230)  # a red jacket, 8x16 px, on grey-green ground
+    props = colour_anomaly_proposals(frame, ProposalConfig(max_proposals=4))
+    assert props, "no proposal"
+    x, y, _ = props[0]
+    assert abs(x - 404) <= 8 and abs(y - 208) <= 8
+
+
+def test_proposal_detector_maps_crop_boxes_back_to_the_frame() -> None:
+    class Centre(Detector):
+        name = "centre"
+
+        def detect(self, frame_bgr: Frame) -> list[Detection]:
+            h, w = frame_bgr.shape[:2]
+            if (h, w) != (96, 96):
+                return []
+            return [Detection(40, 30, 56, 66, 0.8)]
+
+    frame = np.full((360, 640, 3), 100, np.uint8)
+    frame[200:216, 400:408] = (0, 0, 230)
+    dets = ProposalDetector(Centre(), crop=96, whole_frame=True).detect(frame)
+    assert len(dets) == 1
+    d = dets[0]
+    assert abs((d.x1 + d.x2) / 2 - 404) <= 8 and d.detector == "centre-rx96"
