@@ -9,6 +9,7 @@ import importlib
 # its heavy imports inside ``run`` so that listing the benchmarks stays cheap.
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "detector": ("drone_agent.vision.bench", "person detectors and the vision pipeline: frames/s, memory"),
+    "control": ("drone_agent.control.bench", "flight core: loop timing, estimator error, step responses"),
 }
 
 

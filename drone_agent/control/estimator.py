@@ -147,7 +147,7 @@ class FilterSettings:
     vehicle is manoeuvring and its accelerometer is no gravity reference.
     """
 
-    tau_s: float = 2.0
+    tau_s: float = 5.0
     maneuver_tilt_rad: float = math.radians(4.0)
     maneuver_tau_s: float = 30.0
     maneuver_rate_rps: float = math.radians(20.0)

@@ -45,7 +45,7 @@ class SimHardware:
         if params is None:
             base = replace(
                 base,
-                vibration_mps2=2.0 if vibration else 0.0,
+                vibration_mps2=5.0 if vibration else 0.0,
                 gust_mps=1.0 if gusts else 0.0,
                 gust_torque_nm=0.01 if gusts else 0.0,
             )

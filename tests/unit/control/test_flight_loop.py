@@ -225,6 +225,7 @@ class FakeClock:
         self.n = 0
 
     def __call__(self) -> float:
+        self.t += 1e-5  # each poll costs a little time, as on a real clock
         return self.t
 
 
