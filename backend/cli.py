@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import getpass
 import logging
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from backend.settings import GcsSettings
+from drone_agent.errors import StartupError
 from drone_agent.netutil import bind_tcp
 
 log = logging.getLogger(__name__)
@@ -32,6 +35,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     add_server_flags(parser)
     parser.add_argument("--mavlink", help="where MAVLink arrives (default udpin:0.0.0.0:14550)")
+    # Optional: plain `searchlight gcs` serves; `searchlight gcs user add NAME` manages accounts.
+    sub = parser.add_subparsers(dest="gcs_command", metavar="{user}")
+    user = sub.add_parser("user", help="operator accounts")
+    user_sub = user.add_subparsers(dest="user_command", metavar="{add}", required=True)
+    add = user_sub.add_parser(
+        "add",
+        help="add an operator (password from stdin when it is not a terminal)",
+        description="Add an operator account. The password is read from stdin when it is not a terminal, "
+        "otherwise prompted for twice.",
+    )
+    add.add_argument("name", help="login name")
+    add.add_argument("--role", required=True, choices=["viewer", "operator", "engineer"])
+    add.add_argument("--db", dest="database_url", help="database URL (default: SQLite under --data-dir)")
+    add.add_argument("--data-dir", type=Path, help="folder of the default SQLite database")
 
 
 def settings_from_args(args: argparse.Namespace) -> GcsSettings:
@@ -62,5 +79,36 @@ def serve(settings: GcsSettings, on_ready: Callable[[], None] | None = None) -> 
     return 0
 
 
+def _read_password() -> str:
+    if not sys.stdin.isatty():
+        return sys.stdin.readline().rstrip("\r\n")
+    first = getpass.getpass("password: ")
+    if getpass.getpass("again: ") != first:
+        raise StartupError("the passwords differ")
+    return first
+
+
+def add_user(args: argparse.Namespace) -> int:
+    from backend import db
+    from backend.auth import service
+    from backend.errors import ApiError
+
+    settings = settings_from_args(args)
+    engine = db.make_engine(settings.resolved_database_url())
+    try:
+        db.migrate(engine)
+        password = _read_password()
+        with db.transaction(db.make_sessionmaker(engine)) as session:
+            service.add_operator(session, args.name, password, args.role)
+    except ApiError as e:
+        raise StartupError(e.message) from e
+    finally:
+        engine.dispose()
+    print(f"operator {args.name!r} added with role {args.role}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "gcs_command", None) == "user":
+        return add_user(args)
     return serve(settings_from_args(args))

@@ -1,0 +1,140 @@
+"""Accounts and roles: open demo mode on localhost only, then logins, roles and origin checks."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import pytest
+from starlette.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+
+from backend.auth import service
+from backend.db import transaction
+from backend.station import GroundStation
+from tests.conftest import ProcessGroup, free_port, free_udp_port, wait_http
+from tests.integration.backend.fakes import sighting
+
+
+def _add(station: GroundStation, name: str, role: str) -> None:
+    with transaction(station.sessions) as session:
+        service.add_operator(session, name, f"{name}-password", role)
+
+
+def _login(client: TestClient, name: str) -> dict[str, str]:
+    r = client.post("/api/auth/login", json={"username": name, "password": f"{name}-password"})
+    assert r.status_code == 200, r.text
+    return {"Authorization": f"Bearer {r.json()['token']}"}
+
+
+def test_open_demo_mode_until_an_account_exists(client: TestClient, station: GroundStation) -> None:
+    assert client.get("/api/session").json() == {
+        "auth": "open-localhost",
+        "operator": {"username": "demo", "role": "engineer"},
+    }
+    _add(station, "vera", "viewer")
+    assert client.get("/api/session").json() == {"auth": "accounts", "operator": None}
+    r = client.get("/api/sightings")
+    assert r.status_code == 401 and "log in" in r.json()["message"]
+
+
+def test_roles(client: TestClient, station: GroundStation) -> None:
+    from backend.sightings import service as sightings
+
+    with transaction(station.sessions) as session:
+        sightings.ingest(
+            session,
+            [sighting(sighting_id="rrrrrrrr")],
+            station.geolocator,
+            station.frame_size,
+            lambda _: None,
+        )
+    for name, role in [("vera", "viewer"), ("otto", "operator"), ("erin", "engineer")]:
+        _add(station, name, role)
+    viewer, operator, engineer = _login(client, "vera"), _login(client, "otto"), _login(client, "erin")
+    assert client.get("/api/sightings", headers=viewer).json()["total"] == 1
+    denied = client.patch("/api/sightings/rrrrrrrr", json={"status": "found"}, headers=viewer)
+    assert denied.status_code == 403 and "operator" in denied.json()["message"]
+    ok = client.patch("/api/sightings/rrrrrrrr", json={"status": "found"}, headers=operator)
+    assert ok.status_code == 200 and ok.json()["reviewer"] == "otto"
+    assert (
+        client.put("/api/drones/1/params/RLL_RATE_P", json={"value": 0.1}, headers=operator).status_code
+        == 403
+    )
+    # The engineer passes the role check; no drone 1 has been heard, so it is a 404, not a 403.
+    assert (
+        client.put("/api/drones/1/params/RLL_RATE_P", json={"value": 0.1}, headers=engineer).status_code
+        == 404
+    )
+    assert client.post("/api/drones/1/commands/arm", headers=operator).status_code == 403
+
+
+def test_login_cookie_logout_and_wrong_password(client: TestClient, station: GroundStation) -> None:
+    _add(station, "otto", "operator")
+    wrong = client.post("/api/auth/login", json={"username": "otto", "password": "nope"})
+    assert wrong.status_code == 401 and wrong.json()["message"] == "wrong username or password"
+    assert client.post("/api/auth/login", json={"username": "nobody", "password": "x"}).status_code == 401
+    r = client.post("/api/auth/login", json={"username": "otto", "password": "otto-password"})
+    assert "searchlight_session" in r.cookies
+    # The cookie alone is a login (the browser's way).
+    assert client.get("/api/session").json()["operator"] == {"username": "otto", "role": "operator"}
+    assert client.post("/api/auth/logout").status_code == 204
+    client.cookies.clear()
+    assert (
+        client.get("/api/sightings", headers={"Authorization": f"Bearer {r.json()['token']}"}).status_code
+        == 401
+    )
+
+
+def test_websocket_origin_and_login(client: TestClient, station: GroundStation) -> None:
+    with pytest.raises(WebSocketDisconnect):
+        with client.websocket_connect("/ws/live", headers={"origin": "http://evil.example"}) as ws:
+            ws.receive_json()
+    with pytest.raises(WebSocketDisconnect):
+        with client.websocket_connect("/ws/agent", headers={"origin": "http://evil.example"}) as ws:
+            ws.receive_text()
+    with client.websocket_connect("/ws/live", headers={"origin": "http://testserver"}) as ws:
+        assert ws.receive_json()["type"] == "snapshot"
+    _add(station, "vera", "viewer")
+    with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/live") as ws:
+        ws.receive_json()
+    token = _login(client, "vera")["Authorization"].split()[1]
+    client.cookies.clear()
+    with client.websocket_connect(f"/ws/live?token={token}") as ws:
+        assert ws.receive_json()["type"] == "snapshot"
+
+
+@pytest.mark.e2e
+def test_user_add_command_then_login(tmp_path: Path, processes: ProcessGroup) -> None:
+    data = tmp_path / "data"
+    add = subprocess.run(
+        [sys.executable, "-m", "drone_agent", "gcs", "user", "add", "amy", "--role", "operator", "--data-dir", str(data)],
+        input="long enough password\n", capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert add.returncode == 0, add.stderr
+    again = subprocess.run(
+        [sys.executable, "-m", "drone_agent", "gcs", "user", "add", "amy", "--role", "viewer", "--data-dir", str(data)],
+        input="long enough password\n", capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert again.returncode == 2 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    port = free_port()
+    proc = processes.start(
+        "gcs",
+        "gcs",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data),
+        "--mavlink",
+        f"udpin:127.0.0.1:{free_udp_port()}",
+    )
+    url = f"http://127.0.0.1:{port}"
+    wait_http(f"{url}/api/session", proc)
+    assert httpx.get(f"{url}/api/session").json()["auth"] == "accounts"
+    r = httpx.post(f"{url}/api/auth/login", json={"username": "amy", "password": "long enough password"})
+    assert r.status_code == 200
+    headers = {"Authorization": f"Bearer {r.json()['token']}"}
+    assert httpx.get(f"{url}/api/sightings", headers=headers).json()["total"] == 0
+    assert httpx.get(f"{url}/docs").status_code == 200
