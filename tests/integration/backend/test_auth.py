@@ -89,12 +89,12 @@ def test_login_cookie_logout_and_wrong_password(client: TestClient, station: Gro
 
 
 def test_websocket_origin_and_login(client: TestClient, station: GroundStation) -> None:
-    with pytest.raises(WebSocketDisconnect):
-        with client.websocket_connect("/ws/live", headers={"origin": "http://evil.example"}) as ws:
-            ws.receive_json()
-    with pytest.raises(WebSocketDisconnect):
-        with client.websocket_connect("/ws/agent", headers={"origin": "http://evil.example"}) as ws:
-            ws.receive_text()
+    evil = {"origin": "http://evil.example"}
+    with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/live", headers=evil) as ws:
+        ws.receive_json()
+    evil = {"origin": "http://evil.example"}
+    with pytest.raises(WebSocketDisconnect), client.websocket_connect("/ws/agent", headers=evil) as ws:
+        ws.receive_text()
     with client.websocket_connect("/ws/live", headers={"origin": "http://testserver"}) as ws:
         assert ws.receive_json()["type"] == "snapshot"
     _add(station, "vera", "viewer")
@@ -106,18 +106,23 @@ def test_websocket_origin_and_login(client: TestClient, station: GroundStation) 
         assert ws.receive_json()["type"] == "snapshot"
 
 
+def _user_add(data: Path, name: str, role: str) -> subprocess.CompletedProcess[str]:
+    command = ["gcs", "user", "add", name, "--role", role, "--data-dir", str(data)]
+    return subprocess.run(
+        [sys.executable, "-m", "drone_agent", *command],
+        input="long enough password\n",
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
 @pytest.mark.e2e
 def test_user_add_command_then_login(tmp_path: Path, processes: ProcessGroup) -> None:
     data = tmp_path / "data"
-    add = subprocess.run(
-        [sys.executable, "-m", "drone_agent", "gcs", "user", "add", "amy", "--role", "operator", "--data-dir", str(data)],
-        input="long enough password\n", capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+    add = _user_add(data, "amy", "operator")
     assert add.returncode == 0, add.stderr
-    again = subprocess.run(
-        [sys.executable, "-m", "drone_agent", "gcs", "user", "add", "amy", "--role", "viewer", "--data-dir", str(data)],
-        input="long enough password\n", capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+    again = _user_add(data, "amy", "viewer")
     assert again.returncode == 2 and "already exists" in again.stderr and "Traceback" not in again.stderr
     port = free_port()
     proc = processes.start(
