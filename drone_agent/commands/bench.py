@@ -10,6 +10,7 @@ import importlib
 BENCHMARKS: dict[str, tuple[str, str]] = {
     "detector": ("drone_agent.vision.bench", "person detectors and the vision pipeline: frames/s, memory"),
     "control": ("drone_agent.control.bench", "flight core: loop timing, estimator error, step responses"),
+    "mission": ("drone_agent.mission.bench", "simulated search: recall, false sightings, geolocation error"),
 }
 
 
