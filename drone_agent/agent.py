@@ -9,6 +9,7 @@ back through ``FlightLoop.call_soon``, which the next tick runs on the loop's ow
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import signal
@@ -27,9 +28,10 @@ from drone_agent.control.loop import (
 )
 from drone_agent.errors import StartupError
 from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint
-from drone_agent.link.params import ParamStore
+from drone_agent.link.params import ParamDef, ParamStore
 from drone_agent.link.signing import load_key
 from drone_agent.link.telemetry import LinkStage
+from drone_agent.protocol import Pose
 from drone_agent.sensors.base import FlightHardware
 
 log = logging.getLogger(__name__)
@@ -169,9 +171,53 @@ class Agent:
             heartbeat_hz=settings.heartbeat_hz,
             position=self.gps.fix if self.gps else None,
             home=self.gps.home if self.gps else None,
+            on_param=self._on_param,
         )
+        self.uplink = None
+        self.camera = None
+        if settings.gcs is not None:
+            from drone_agent.link.spool import Spool
+            from drone_agent.link.uplink import Uplink
+
+            spool = Spool(settings.data_dir / "spool", int(settings.spool_max_mb * 1024 * 1024))
+            self.uplink = Uplink(
+                str(settings.gcs),
+                settings.system_id,
+                spool,
+                frame_hz=settings.frame_hz,
+                frame_buffer=settings.frame_buffer,
+                jpeg_quality=round(self.params.get("UPL_JPEG_Q")),
+                max_width=round(self.params.get("UPL_MAX_W")),
+            )
+            if settings.sim:
+                from drone_agent.link.synthetic import SyntheticCamera
+
+                self.camera = SyntheticCamera(
+                    self.uplink.offer, fps=settings.frame_hz, pose=self.pose, seed=settings.seed
+                )
         self.pilot = DemoPilot(self.flight) if settings.sim and settings.sim_autopilot else None
         self.stopping = threading.Event()
+
+    def pose(self) -> Pose:
+        """The pose a frame is tagged with at capture."""
+        s = self.flight.snapshot()
+        fix = self.gps.fix() if self.gps else None
+        return Pose(
+            roll_rad=s.roll_rad,
+            pitch_rad=s.pitch_rad,
+            yaw_rad=s.yaw_rad,
+            altitude_m=s.altitude_m,
+            lat_deg=fix.lat_deg if fix else None,
+            lon_deg=fix.lon_deg if fix else None,
+            north_m=None,
+            east_m=None,
+        )
+
+    def _on_param(self, definition: ParamDef, value: float) -> None:
+        if self.uplink is not None and definition.id == "UPL_JPEG_Q":
+            self.uplink.jpeg_quality = round(value)
+        elif self.uplink is not None and definition.id == "UPL_MAX_W":
+            self.uplink.max_width = round(value)
 
     def run(self) -> int:
         self.endpoint.open()
@@ -181,6 +227,10 @@ class Agent:
             self.endpoint.record(self.settings.tlog)
         self.flight_stage.start()
         self.link.start()
+        if self.uplink is not None:
+            self.uplink.start()
+        if self.camera is not None:
+            self.camera.start()
         log.info(
             "agent %d up: MAVLink %s%s",
             self.settings.system_id,
@@ -192,6 +242,13 @@ class Agent:
                 if self.pilot is not None:
                     self.pilot.step(time.monotonic())
         finally:
+            if self.camera is not None:
+                self.camera.stop()
+            if self.uplink is not None:
+                self.uplink.stop()
+                stats = self.uplink.stats()
+                log.info("uplink: %s", stats)
+                (self.settings.data_dir / "uplink-stats.json").write_text(json.dumps(stats))
             self.link.stop()
             self.flight_stage.stop()
             self.endpoint.close()

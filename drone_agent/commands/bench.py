@@ -8,6 +8,7 @@ import importlib
 # name -> (module, help). Each module exposes ``configure(parser)`` and ``run(args) -> int`` and keeps
 # its heavy imports inside ``run`` so that listing the benchmarks stays cheap.
 BENCHMARKS: dict[str, tuple[str, str]] = {
+    "link": ("drone_agent.link.bench", "agent link: frames, latency and sightings lost by link throughput"),
     "detector": ("drone_agent.vision.bench", "person detectors and the vision pipeline: frames/s, memory"),
     "control": ("drone_agent.control.bench", "flight core: loop timing, estimator error, step responses"),
     "mission": ("drone_agent.mission.bench", "simulated search: recall, false sightings, geolocation error"),

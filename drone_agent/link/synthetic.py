@@ -1,0 +1,69 @@
+"""A synthetic camera for the simulator and the link benchmark: a textured ground that drifts with
+the drone, and a "person" that appears somewhere new every few seconds, reported as a detection.
+
+It stands in for the camera and detector when there is no real camera (``--sim``); the uplink sees
+the same calls a real detector pipeline makes (:meth:`Uplink.offer`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from drone_agent.protocol import Detection, Pose
+
+
+class SyntheticCamera:
+    def __init__(
+        self,
+        offer: Callable[[np.ndarray, tuple[Detection, ...], Pose | None, float], int],
+        *,
+        fps: float = 5.0,
+        size: tuple[int, int] = (640, 480),
+        person_every_s: float = 2.0,
+        pose: Callable[[], Pose | None] = lambda: None,
+        seed: int = 1,
+    ) -> None:
+        self.offer = offer
+        self.period_s = 1.0 / fps
+        self.width, self.height = size
+        self.person_every_s = person_every_s
+        self.pose = pose
+        self.rng = np.random.default_rng(seed)
+        tile = self.rng.integers(60, 150, size=(self.height * 2, self.width * 2, 3), dtype=np.uint8)
+        self.ground = np.ascontiguousarray(tile)
+        self.frames = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="synthetic-camera", daemon=True)
+
+    def frame(self, t: float) -> tuple[np.ndarray, tuple[Detection, ...]]:
+        ox = int(t * 20) % self.width
+        oy = int(t * 7) % self.height
+        image = self.ground[oy : oy + self.height, ox : ox + self.width].copy()
+        slot = int(t // self.person_every_s)
+        detections: tuple[Detection, ...] = ()
+        if (t % self.person_every_s) < self.person_every_s / 2:  # visible half the time
+            r = np.random.default_rng(slot)
+            x, y = int(r.integers(0, self.width - 40)), int(r.integers(0, self.height - 80))
+            image[y : y + 80, x : x + 40] = (40, 40, 200)
+            detections = (Detection(x1=x, y1=y, x2=x + 40, y2=y + 80, score=0.9, detector="synthetic"),)
+        return image, detections
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.wait(max(0.0, next_t - time.monotonic())):
+            now = time.time()
+            image, detections = self.frame(now)
+            self.offer(image, detections, self.pose(), now)
+            self.frames += 1
+            next_t = max(next_t + self.period_s, time.monotonic())
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
