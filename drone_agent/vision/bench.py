@@ -254,6 +254,8 @@ def run(args: argparse.Namespace) -> int:
         return round(ssd / o, 2) if ssd and o else None
 
     result: dict[str, Any] = {
+        # Other work on the machine shows up here; figures taken under load are not comparable.
+        "load_average_1min_at_end": round(os.getloadavg()[0], 2),
         "frames": len(frames),
         "frame_size": [w, h],
         "source": src,
