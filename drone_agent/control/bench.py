@@ -228,7 +228,7 @@ def _timed_loop_with_detector(seconds: float, seed: int, detector: str) -> tuple
     return stats, bytes(label.value).decode(errors="replace")
 
 
-def _plot(h: _Hover, path: Path, seconds: float = 20.0) -> None:
+def _plot(h: _Hover, path: Path, seconds: float = 10.0) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -106,6 +106,9 @@ def test_altitude_step() -> None:
 
 def test_kp_change_mid_flight_causes_no_output_jump() -> None:
     loop, hw = hovering(gusts=True)
+    # Mid-manoeuvre, where the rate error is large and an unmanaged Kp change would kick the motors.
+    loop.start_step_test("roll", math.radians(10.0))
+    fly(loop.tick, hw, 0.02)
     diffs: list[float] = []
     prev = [loop.pids["roll"].last.output]
 
@@ -114,13 +117,15 @@ def test_kp_change_mid_flight_causes_no_output_jump() -> None:
         diffs.append(abs(out - prev[0]))
         prev[0] = out
 
-    fly(loop.tick, hw, 0.5, on_tick=record)
+    fly(loop.tick, hw, 0.02, on_tick=record)
     typical = max(diffs)
+    err = loop.pids["roll"].last.desired - loop.pids["roll"].last.achieved
     before = loop.pids["roll"].last.output
     loop.set_gain("roll_rate_p", 0.4)  # three times the default
     fly(loop.tick, hw, 1 / 250)
     jump = abs(loop.pids["roll"].last.output - before)
-    assert jump <= 2 * typical + 1e-3
+    assert abs(err) * (0.4 - 0.135) > 4 * typical  # the bump this test would see without transfer
+    assert jump <= 1.5 * typical + 1e-3
     assert loop.pids["roll"].gains.kp == 0.4
     assert loop.gains()["roll_rate_p"] == 0.4
     fly(loop.tick, hw, 1.0)
@@ -261,3 +266,12 @@ def test_run_fixed_rate_measures_period_without_drift() -> None:
     assert stats.period_p50_ms == pytest.approx(4.0, abs=0.35)
     assert stats.period_p99_ms < 4.4
     assert len(counter.times) == pytest.approx(500, abs=2)  # absolute deadlines: no accumulated lag
+
+
+def test_yaw_rate_step() -> None:
+    loop, hw = hovering()
+    loop.start_step_test("yaw", 0.5)
+    fly(loop.tick, hw, 0.6)
+    assert hw.truth().rate_body_rps[2] == pytest.approx(0.5, abs=0.03)
+    assert loop.filter.yaw_rad == pytest.approx(hw.truth().yaw_rad, abs=math.radians(1.0))
+    assert abs(hw.truth().altitude_m - 1.5) < 0.1
