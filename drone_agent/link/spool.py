@@ -132,6 +132,8 @@ class Spool:
             return None
         jpg = path.with_suffix(".jpg")
         snapshot = jpg.read_bytes() if sighting.has_snapshot and jpg.exists() else None
+        if sighting.has_snapshot and snapshot is None:  # its thumbnail was dropped for space
+            sighting = sighting.model_copy(update={"has_snapshot": False})
         return sighting, snapshot
 
     def remove(self, sighting_ids: list[str]) -> int:
