@@ -47,7 +47,7 @@ def fetch(dest: Path, timeout: float) -> dict[str, str]:
                 f"cannot download {name} ({e}); offline? copy {name} into {dest} by hand "
                 f"(MD5 {md5}) and run this again"
             ) from e
-        got = hashlib.md5(data).hexdigest()
+        got = hashlib.md5(data).hexdigest()  # the published checksum is an MD5
         if got != md5:
             raise StartupError(f"{name} from {url}: MD5 {got}, expected {md5}; not saved")
         target.write_bytes(data)

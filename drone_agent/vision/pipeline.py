@@ -272,11 +272,11 @@ def _vision_main(
     status: Any,
 ) -> None:
     """The vision process: three named stage threads, stopped by ``stop``, in reverse order."""
+    import cv2
+
     from drone_agent.vision.annotate import annotate, encode_jpeg
     from drone_agent.vision.detectors import create
     from drone_agent.vision.tiling import TiledDetector
-
-    import cv2
 
     # Decoding and encoding each stay on one core: OpenCV's own thread pool would otherwise spread
     # them over the core that inference is using. (OpenCV-based detectors set their own count.)
