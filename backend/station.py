@@ -113,7 +113,8 @@ class GroundStation:
     async def _watch_links(self) -> None:
         while True:
             try:
-                self.ingest.check_links()
+                # It writes to the database: off the event loop, like every other write.
+                await asyncio.to_thread(self.ingest.check_links)
             except Exception:
                 log.exception("link check failed")
             await asyncio.sleep(LINK_CHECK_INTERVAL_S)

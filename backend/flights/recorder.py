@@ -65,9 +65,10 @@ class FlightRecorder:
         self._lock = threading.RLock()
 
     def flight_of(self, drone_id: int) -> int | None:
-        with self._lock:
-            current = self._open.get(drone_id)
-            return None if current is None else current.flight_id
+        # No lock on purpose: callers ask from inside their own transactions, and waiting here for
+        # a thread that is itself waiting for the database would deadlock. A dict read is atomic.
+        current = self._open.get(drone_id)
+        return None if current is None else current.flight_id
 
     def armed_state(self, drone_id: int, armed: bool) -> int | None:
         """A heartbeat's armed bit; returns the open flight's id (None when disarmed)."""
@@ -141,8 +142,9 @@ class FlightRecorder:
             if last is None or now - last >= self.sample_interval_s:
                 self._last_sample[live.id] = now
                 self._samples.append(_sample_row(live, self.flight_of(live.id)))
-            if now - self._last_flush >= FLUSH_INTERVAL_S:
-                self.flush()
+            due = now - self._last_flush >= FLUSH_INTERVAL_S
+        if due:
+            self.flush()
 
     def flush_if_due(self) -> None:
         with self._lock:

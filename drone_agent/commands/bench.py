@@ -12,6 +12,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "detector": ("drone_agent.vision.bench", "person detectors and the vision pipeline: frames/s, memory"),
     "control": ("drone_agent.control.bench", "flight core: loop timing, estimator error, step responses"),
     "mission": ("drone_agent.mission.bench", "simulated search: recall, false sightings, geolocation error"),
+    "gcs": ("backend.bench", "ground station under simulated drones and browsers, SQLite and PostgreSQL"),
 }
 
 
