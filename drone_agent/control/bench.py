@@ -154,7 +154,7 @@ def alt_step(seed: int, size_m: float = 0.5, window_s: float = 5.0) -> StepMetri
     return step_metrics(ts, hs, t0, h0, h0 + size_m)
 
 
-def _timed_loop(seconds: float, seed: int) -> tuple[LoopStats, bool]:
+def _timed_loop(seconds: float, seed: int, realtime: bool = True) -> tuple[LoopStats, bool]:
     """The real loop (estimator, PID, mixer and a real-time sim) on the wall clock, in its own thread,
     as the agent runs it: SCHED_FIFO where the OS grants it. Returns the stats and whether it did."""
     from drone_agent.sim.hardware import SimHardware
@@ -167,7 +167,7 @@ def _timed_loop(seconds: float, seed: int) -> tuple[LoopStats, bool]:
     rt: list[bool] = []
 
     def body() -> None:
-        rt.append(try_realtime_priority())
+        rt.append(try_realtime_priority() if realtime else False)
         result.append(run_fixed_rate(loop, cfg.rate_hz, stop))
 
     th = threading.Thread(target=body, name="flight-loop", daemon=True)
@@ -206,7 +206,9 @@ def _detector_worker(name: str, stop: MpEvent, ready: MpEvent, label: Any) -> No
             a = np.tanh(a @ a.T / 384.0)
 
 
-def _timed_loop_with_detector(seconds: float, seed: int, detector: str) -> tuple[LoopStats, str]:
+def _timed_loop_with_detector(
+    seconds: float, seed: int, detector: str, realtime: bool = True
+) -> tuple[LoopStats, str]:
     ctx = mp.get_context("spawn")
     stop, ready = ctx.Event(), ctx.Event()
     label: Any = ctx.Array("c", 128)
@@ -218,7 +220,7 @@ def _timed_loop_with_detector(seconds: float, seed: int, detector: str) -> tuple
         if not ready.wait(timeout=60.0):
             raise RuntimeError("detector process did not start within 60 s")
         time.sleep(1.0)  # let it reach steady state
-        stats, _ = _timed_loop(seconds, seed)
+        stats, _ = _timed_loop(seconds, seed, realtime)
     finally:
         stop.set()
         proc.join(timeout=10.0)
@@ -275,6 +277,9 @@ def run(args: argparse.Namespace) -> int:
     alone, realtime = _timed_loop(args.timing_seconds, seed)
     log.info("loop timing with the detector beside it, %.0f s", args.timing_seconds)
     loaded, load_label = _timed_loop_with_detector(args.timing_seconds, seed, args.detector)
+    log.info("the same two without real-time priority")
+    alone_nrt, _ = _timed_loop(args.timing_seconds, seed, realtime=False)
+    loaded_nrt, _ = _timed_loop_with_detector(args.timing_seconds, seed, args.detector, realtime=False)
     _plot(hover, args.plot)
     cfg = FlightConfig()
     out = {
@@ -291,6 +296,8 @@ def run(args: argparse.Namespace) -> int:
         if alone.period_p99_ms
         else None,
         "detector_load": load_label,
+        "period_p99_ms_no_rt": round(alone_nrt.period_p99_ms, 3),
+        "period_p99_ms_with_detector_no_rt": round(loaded_nrt.period_p99_ms, 3),
         "loop_sched": "SCHED_FIFO" if realtime else "SCHED_OTHER (real-time priority refused)",
         "estimator_rms_deg": {
             "accel_paper": round(_rms_pair(hover, hover.paper_roll, hover.paper_pitch), 3),
