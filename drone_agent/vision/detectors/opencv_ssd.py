@@ -1,7 +1,8 @@
 """SSDLite through OpenCV's dnn module: the fallback where onnxruntime is not available.
 
-OpenCV 5.x's ONNX loader reproduces the original graph; OpenCV 4.13 was measured to compute this
-model's 1x1-grid head wrongly, so this backend refuses OpenCV < 5.
+OpenCV 5.1's ONNX loader reproduces onnxruntime on every head (max difference 1e-5); OpenCV 4.14,
+like 4.13, computes this model's 1x1-grid head wrongly (box encodings off by up to 0.36, logits by
+0.28), so this backend refuses OpenCV < 5.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ class OpenCvSsdDetector(SsdDetector):
         super().__init__(cfg, info, name)
         if int(cv2.__version__.split(".")[0]) < 5:
             raise StartupError(
-                f"detector {name!r} needs OpenCV 5 (OpenCV {cv2.__version__} computes this model's last "
+                f"detector {name!r} needs OpenCV 5 (OpenCV {cv2.__version__} computes this model's 1x1 "
                 "head wrongly); use the onnxruntime detector 'ssdlite'"
             )
         try:

@@ -13,6 +13,7 @@ import skimage.data
 from drone_agent.errors import StartupError
 from drone_agent.vision.detectors import Detector, create, models_dir
 from drone_agent.vision.detectors.onnx_ssd import OnnxSsdDetector
+from drone_agent.vision.detectors.opencv_ssd import OpenCvSsdDetector
 
 FIXTURE = Path(__file__).resolve().parents[2] / "fixtures/vision/ssdlite_tf_reference.npz"
 
@@ -57,6 +58,17 @@ def test_stock_model_finds_the_person_and_nothing_else(detector: str, image: str
 
 
 DETECTORS: dict[str, Detector] = {}
+
+
+def test_opencv_dnn_matches_onnxruntime_on_every_head(ssd: OnnxSsdDetector) -> None:
+    ocv = create("ssdlite-opencv")
+    assert isinstance(ocv, OpenCvSsdDetector)
+    x = ssd.preprocess(bgr("astronaut"))[None]
+    e0, l0 = ssd._infer(x)
+    e1, l1 = ocv._infer(x)
+    # The last six anchors are the 1x1 grid that OpenCV 4.x gets wrong.
+    np.testing.assert_allclose(e1, e0, atol=1e-3)
+    np.testing.assert_allclose(l1[:, -6:], l0[:, -6:], atol=1e-3)
 
 
 def test_timing_per_stage(ssd: Detector) -> None:
