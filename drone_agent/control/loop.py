@@ -92,6 +92,16 @@ class FlightConfig:
     altitude: AltitudeSettings = field(default_factory=AltitudeSettings)
     mixer: MixerSettings = field(default_factory=MixerSettings)
 
+    def __post_init__(self) -> None:
+        if not 50.0 <= self.rate_hz <= 2000.0:
+            raise ValueError(f"rate_hz must be within 50..2000, not {self.rate_hz}")
+        if not 0.0 < self.hover_throttle < 1.0:
+            raise ValueError(f"hover_throttle must be within (0, 1), not {self.hover_throttle}")
+        if self.filter.tau_s <= 0.0:
+            raise ValueError(f"filter tau_s must be positive, not {self.filter.tau_s}")
+        if self.imu_max_failures < 1:
+            raise ValueError("imu_max_failures must be at least 1")
+
 
 # set_gain names → (config field, PidGains attribute or None for a plain float field).
 GAIN_FIELDS: dict[str, tuple[str, str | None]] = {
@@ -117,6 +127,14 @@ GAIN_FIELDS: dict[str, tuple[str, str | None]] = {
 
 
 _T = TypeVar("_T")
+
+
+def _with_gain(cfg: FlightConfig, name: str, value: float) -> FlightConfig:
+    """``cfg`` with the gain ``name`` (a ``GAIN_FIELDS`` key) set to ``value``; validated."""
+    fld, attr = GAIN_FIELDS[name]
+    cur = getattr(cfg, fld)
+    new_value: object = replace(cur, **{attr: value}) if attr else value
+    return replace(cfg, **{fld: new_value})  # type: ignore[arg-type]
 
 
 class FlightMode(StrEnum):
@@ -332,6 +350,7 @@ class FlightLoop:
             raise KeyError(f"unknown gain {name!r}; known: {', '.join(sorted(GAIN_FIELDS))}")
         if not math.isfinite(value) or value < 0.0:
             raise ValueError(f"gain {name} must be finite and non-negative, got {value}")
+        _with_gain(self.config, name, value)  # raises ValueError now if the config would be invalid
         self._pending_gains[name] = value
 
     def gains(self) -> dict[str, float]:
@@ -362,10 +381,10 @@ class FlightLoop:
         pending, self._pending_gains = self._pending_gains, {}
         cfg = self.config
         for name, value in pending.items():
-            fld, attr = GAIN_FIELDS[name]
-            cur = getattr(cfg, fld)
-            new_value: object = replace(cur, **{attr: value}) if attr else value
-            cfg = replace(cfg, **{fld: new_value})  # type: ignore[arg-type]
+            try:
+                cfg = _with_gain(cfg, name, value)
+            except ValueError as e:  # never let a bad value stop the loop
+                self._event(Severity.WARNING, f"gain {name}={value:g} rejected: {e}")
         self.config = cfg
         for axis, fld in (
             ("roll", "roll_rate"),
@@ -431,7 +450,10 @@ class FlightLoop:
 
         # Height: predict with the accelerometer every tick, correct on each accepted ping.
         self.alt_est.predict(vertical_accel_up_mps2(sample.accel_mps2, att.roll_rad, att.pitch_rad), dt)
-        ping = self.hw.sonar.poll(now_s)
+        try:
+            ping = self.hw.sonar.poll(now_s)
+        except SensorError:
+            ping = None  # a sonar fault shows as the height going invalid, handled below
         if ping is not None:
             d = self.sonar_filter.update(echo_to_distance_m(ping.echo_s, ping.temperature_c))
             if d is not None:

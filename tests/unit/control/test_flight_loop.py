@@ -275,3 +275,15 @@ def test_yaw_rate_step() -> None:
     assert hw.truth().rate_body_rps[2] == pytest.approx(0.5, abs=0.03)
     assert loop.filter.yaw_rad == pytest.approx(hw.truth().yaw_rad, abs=math.radians(1.0))
     assert abs(hw.truth().altitude_m - 1.5) < 0.1
+
+
+def test_config_is_bounded() -> None:
+    with pytest.raises(ValueError):
+        FlightConfig(rate_hz=0.0)
+    with pytest.raises(ValueError):
+        FlightConfig(hover_throttle=1.5)
+    loop = FlightLoop(FlightConfig(), SimHardware(1))
+    with pytest.raises(ValueError):
+        loop.set_gain("filter_tau_s", 0.0)  # refused at once, never inside a tick
+    with pytest.raises(ValueError):
+        loop.set_gain("roll_rate_p", float("nan"))
