@@ -16,12 +16,12 @@ import os
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing.synchronize import Event as MpEvent
 from pathlib import Path
 from typing import Any
 
-from drone_agent.control.estimator import GyroIntegrator, accel_tilt_paper
+from drone_agent.control.estimator import ComplementaryFilter, GyroIntegrator, accel_tilt_paper
 from drone_agent.control.loop import (
     FlightConfig,
     FlightLoop,
@@ -59,6 +59,8 @@ class _Hover:
     paper_pitch: list[float]
     gyro_roll: list[float]
     gyro_pitch: list[float]
+    cfp_roll: list[float]
+    cfp_pitch: list[float]
 
 
 def _rms_deg(est: list[float], truth: list[float]) -> float:
@@ -87,7 +89,10 @@ def hover_estimators(seed: int, seconds: float, gusts: bool) -> _Hover:
     loop, hw = _airborne(seed, gusts)
     gyro = GyroIntegrator()
     gyro.reset(loop.filter.roll_rad, loop.filter.pitch_rad, loop.filter.yaw_rad)
-    h = _Hover([], [], [], [], [], [], [], [], [])
+    # The same complementary filter fed by the paper's formula on the raw accelerometer, beside it.
+    paper_filter = ComplementaryFilter(replace(loop.config.filter, method="paper"))
+    paper_filter.roll_rad, paper_filter.pitch_rad = loop.filter.roll_rad, loop.filter.pitch_rad
+    h = _Hover([], [], [], [], [], [], [], [], [], [], [])
     dt = 1.0 / loop.config.rate_hz
 
     def record(t: float) -> None:
@@ -97,6 +102,9 @@ def hover_estimators(seed: int, seconds: float, gusts: bool) -> _Hover:
         tr = hw.truth()
         pr, pp = accel_tilt_paper(imu.accel_mps2)
         gyro.update(loop.gyro_rps, dt)
+        cf = paper_filter.update(loop.gyro_rps, imu.accel_mps2, dt)
+        h.cfp_roll.append(cf.roll_rad)
+        h.cfp_pitch.append(cf.pitch_rad)
         h.t.append(t)
         h.truth_roll.append(tr.roll_rad)
         h.truth_pitch.append(tr.pitch_rad)
@@ -303,11 +311,13 @@ def run(args: argparse.Namespace) -> int:
             "accel_paper": round(_rms_pair(hover, hover.paper_roll, hover.paper_pitch), 3),
             "gyro_only": round(_rms_pair(hover, hover.gyro_roll, hover.gyro_pitch), 3),
             "filter": round(_rms_pair(hover, hover.filt_roll, hover.filt_pitch), 3),
+            "filter_paper_formula": round(_rms_pair(hover, hover.cfp_roll, hover.cfp_pitch), 3),
         },
         "estimator_rms_deg_with_gusts": {
             "accel_paper": round(_rms_pair(gusty, gusty.paper_roll, gusty.paper_pitch), 3),
             "gyro_only": round(_rms_pair(gusty, gusty.gyro_roll, gusty.gyro_pitch), 3),
             "filter": round(_rms_pair(gusty, gusty.filt_roll, gusty.filt_pitch), 3),
+            "filter_paper_formula": round(_rms_pair(gusty, gusty.cfp_roll, gusty.cfp_pitch), 3),
         },
         "hover_seconds": args.seconds,
         "roll_step": {
