@@ -25,6 +25,7 @@ from drone_agent.control.loop import (
     FlightMode,
     LoopStats,
     run_fixed_rate,
+    try_realtime_priority,
 )
 from drone_agent.errors import StartupError
 from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint
@@ -67,6 +68,10 @@ class FlightStage:
         self._thread = threading.Thread(target=self._run, name="flight-loop", daemon=True)
 
     def _run(self) -> None:
+        # Real-time priority keeps the period p99 within 1 ms of nominal beside the detector; without
+        # the capability (not root, no CAP_SYS_NICE) the loop still runs, with more jitter.
+        if not try_realtime_priority():
+            log.warning("flight loop runs without real-time priority (needs CAP_SYS_NICE): expect jitter")
         self.stats = run_fixed_rate(self.flight, self.rate_hz, self._stop)
 
     def start(self) -> None:
