@@ -33,6 +33,9 @@ CONFIGS: list[tuple[str, str, int]] = [
 ]
 
 
+BLOCK = 5
+
+
 def default_data() -> Path:
     root = Path(__file__).resolve().parents[2]
     return Path(os.environ.get("SEARCHLIGHT_DATA_DIR", root.parent / "shared" / "data")) / "aerial_dev"
@@ -104,12 +107,15 @@ def bench_detectors(frames: list[Any], rss: bool) -> list[dict[str, Any]]:
         except StartupError as e:
             log.warning("skipping %s: %s", name, e)
     totals = [0.0] * len(dets)
-    # Interleaved: every detector sees frame i before any sees frame i+1, so a burst of load from
-    # elsewhere on the machine falls on all of them alike.
-    for f in frames:
+    # Interleaved in blocks: every detector runs on frames i..i+BLOCK before any moves on, so a burst
+    # of load from elsewhere on the machine falls on all of them alike; within a block each runs in
+    # steady state (frame-by-frame alternation measured each one with the others' data in its caches,
+    # 10-15 % slower than it runs in the product).
+    for start in range(0, len(frames), BLOCK):
         for k, (_, d) in enumerate(dets):
             t0 = time.perf_counter()
-            d.detect(f)
+            for f in frames[start : start + BLOCK]:
+                d.detect(f)
             totals[k] += time.perf_counter() - t0
     size = (frames[0].shape[1], frames[0].shape[0])
     out = []

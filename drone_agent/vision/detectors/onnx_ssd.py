@@ -23,6 +23,9 @@ class OnnxSsdDetector(SsdDetector):
         so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         so.log_severity_level = 3
+        # No busy-waiting between runs: on the Pi these cores are shared with the flight loop, and a
+        # spinning pool thread would take time from it (and from the other stages of the pipeline).
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(str(info.path), so, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own untyped errors for bad files
