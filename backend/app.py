@@ -15,6 +15,7 @@ from backend.errors import install_error_handlers
 from backend.flights.routes import router as flights_router
 from backend.ingest.agent_stream import router as agent_router
 from backend.live.routes import router as live_router
+from backend.map.routes import router as map_router
 from backend.params.routes import router as params_router
 from backend.sightings.routes import router as sightings_router
 from backend.station import GroundStation
@@ -43,6 +44,7 @@ def create_app(station: GroundStation) -> FastAPI:
         flights_router,
         sightings_router,
         live_router,
+        map_router,
         agent_router,
     ):
         app.include_router(router)

@@ -43,6 +43,10 @@ class GcsSettings(LayeredSettings):
         default_factory=list, description="extra browser origins allowed on the WebSockets"
     )
     session_hours: float = Field(12.0, gt=0, le=24 * 30, description="how long a login lasts")
+    map_enabled: bool = Field(True, description="serve the detection map (a viser scene) beside the app")
+    map_port: int = Field(
+        8080, ge=0, le=65535, description="port of the detection map; taken: the next free one; 0: any"
+    )
 
     @field_validator("mavlink")
     @classmethod

@@ -21,6 +21,7 @@ from backend.flights.recorder import FlightRecorder
 from backend.ingest.mavlink_listener import MavlinkListener
 from backend.ingest.telemetry import TelemetryIngest
 from backend.live.hub import LiveHub
+from backend.map.service import MapService
 from backend.params.bridge import ParamBridge
 from backend.settings import GcsSettings
 from backend.sightings.service import DEFAULT_FRAME_SIZE, Geolocator
@@ -70,6 +71,7 @@ class GroundStation:
         # The frame size each drone last reported; sightings carry boxes in those pixels.
         self.frame_sizes: dict[int, tuple[float, float]] = {}
         self.agent_counters = StreamCounters()
+        self.map = MapService(settings, self.hub, self.sessions)
         self._tasks: list[asyncio.Task[None]] = []
 
     def _on_mavlink(self, msg: object) -> None:
@@ -95,6 +97,7 @@ class GroundStation:
         self._tasks.append(asyncio.create_task(self._watch_links(), name="link-watch"))
         self._tasks.append(asyncio.create_task(self._prune(), name="telemetry-retention"))
         log.info("listening for MAVLink on %s", self.settings.mavlink)
+        await self.map.start()  # never raises: without the map the station still runs
 
     async def stop(self) -> None:
         for task in reversed(self._tasks):
@@ -102,6 +105,7 @@ class GroundStation:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
         self._tasks.clear()
+        await self.map.stop()
         self.listener.stop()
         try:
             self.recorder.close_all("shutdown")

@@ -1,21 +1,30 @@
 // The one WebSocket to the ground station, with throttled reconnect (1 s doubling to 10 s).
-import { applyMessage } from "./logic/live-messages.js";
+// Text messages are JSON {type, data}; binary ones are frames (see logic/frames.js).
+import { parseFrame } from "./logic/frames.js";
 
 const MIN_RETRY_MS = 1000;
 const MAX_RETRY_MS = 10000;
 
-export function connectLive(store, url = defaultUrl()) {
+/** `handlers`: {onMessage(message), onFrame(frame), onState(state)}. Returns {close()}. */
+export function connectLive(handlers, url = defaultUrl()) {
   let retryMs = MIN_RETRY_MS;
+  let socket = null;
+  let closed = false;
 
   function open() {
-    store.update({ connection: "connecting" });
-    const socket = new WebSocket(url);
+    handlers.onState("connecting");
+    socket = new WebSocket(url);
+    socket.binaryType = "arraybuffer";
     socket.addEventListener("open", () => {
       retryMs = MIN_RETRY_MS;
-      store.update({ connection: "open" });
+      handlers.onState("open");
     });
     socket.addEventListener("message", (event) => {
-      if (typeof event.data !== "string") return;
+      if (typeof event.data !== "string") {
+        const frame = parseFrame(event.data);
+        if (frame) handlers.onFrame(frame);
+        return;
+      }
       let message;
       try {
         message = JSON.parse(event.data);
@@ -23,17 +32,23 @@ export function connectLive(store, url = defaultUrl()) {
         console.warn("ignored a live message that is not JSON");
         return;
       }
-      const drones = applyMessage(store.state.drones, message, Date.now());
-      if (drones !== store.state.drones) store.update({ drones });
+      handlers.onMessage(message);
     });
     socket.addEventListener("close", () => {
-      store.update({ connection: "closed" });
+      handlers.onState("closed");
+      if (closed) return;
       setTimeout(open, retryMs);
       retryMs = Math.min(retryMs * 2, MAX_RETRY_MS);
     });
   }
 
   open();
+  return {
+    close() {
+      closed = true;
+      socket?.close();
+    },
+  };
 }
 
 function defaultUrl() {

@@ -9,6 +9,14 @@ export class DroneCard extends HTMLElement {
 
   connectedCallback() {
     if (this.childElementCount) return;
+    this.tabIndex = 0;
+    this.setAttribute("role", "button");
+    const select = () =>
+      this.dispatchEvent(new CustomEvent("drone:select", { bubbles: true, detail: { id: this.#drone?.id } }));
+    this.addEventListener("click", select);
+    this.addEventListener("keydown", (e) => {
+      if (e.key === "Enter" || e.key === " ") select();
+    });
     this.innerHTML = `
       <header><h3></h3><span class="badge link"></span></header>
       <svg class="horizon" viewBox="0 0 200 200" role="img" aria-label="artificial horizon">

@@ -1,8 +1,8 @@
-// All drones heard by the ground station, one card each, in system-id order.
+// All drones heard by the ground station, one card each, in system-id order; a card click selects.
 import "./drone-card.js";
 
 export class DroneList extends HTMLElement {
-  update(drones, nowMs = Date.now()) {
+  update(drones, nowMs = Date.now(), selectedId = null) {
     if (drones.size === 0) {
       if (!this.querySelector(".empty")) this.innerHTML = `<p class="empty">No drone heard yet.</p>`;
       return;
@@ -17,6 +17,7 @@ export class DroneList extends HTMLElement {
         this.append(card);
       }
       card.update(drones.get(id), nowMs);
+      card.toggleAttribute("data-selected", id === selectedId);
     }
   }
 }

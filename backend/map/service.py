@@ -1,0 +1,143 @@
+"""The detection map's server: a viser scene on its own port, fed from the live hub.
+
+It is one more hub client: a task reads the same messages a browser gets and updates the scene.
+Viser failing to start (port, import, anything) never stops the ground station: the error is
+logged and ``GET /api/map`` tells the page the map is unavailable and why.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.db import transaction
+from backend.live.hub import ClientTooSlowError, LiveHub
+from backend.map.scene import MapScene
+from backend.map.schemas import MapInfo
+from backend.settings import GcsSettings
+from backend.sightings import service as sightings_service
+from backend.sightings.schemas import SightingFilter
+
+log = logging.getLogger(__name__)
+
+INITIAL_SIGHTINGS = 2000
+
+
+class MapService:
+    def __init__(self, settings: GcsSettings, hub: LiveHub, sessions: sessionmaker[Session]) -> None:
+        self.settings = settings
+        self.hub = hub
+        self.sessions = sessions
+        self.server: Any = None
+        self.scene: MapScene | None = None
+        self.error: str | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    async def start(self) -> None:
+        if not self.settings.map_enabled:
+            self.error = "the map is turned off (map_enabled = false)"
+            return
+        self._loop = asyncio.get_running_loop()
+        try:
+            self.server, self.scene = await asyncio.to_thread(self._open)
+        except Exception as e:
+            self.error = f"the map server did not start: {e}"
+            log.exception("map server did not start; the ground station runs without the map")
+            return
+        log.info("detection map on port %d", self.server.get_port())
+        self._task = asyncio.create_task(self._follow(), name="map-follow")
+
+    def _open(self) -> tuple[Any, MapScene]:
+        import viser  # the agent's install has no viser: import only here
+
+        server = viser.ViserServer(
+            host=self.settings.host, port=self.settings.map_port, label="Searchlight map", verbose=False
+        )
+        try:
+            scene = MapScene(
+                server, self.settings.camera_hfov_deg, self.settings.camera_vfov_deg, self._clicked
+            )
+            with transaction(self.sessions) as session:
+                rows, _ = sightings_service.search(
+                    session, SightingFilter.model_validate({}), "time", INITIAL_SIGHTINGS
+                )
+                for row in rows:
+                    scene.sighting(sightings_service.to_out(row).model_dump(mode="json"))
+        except Exception:
+            server.stop()
+            raise
+        return server, scene
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        if self.server is not None:
+            server, self.server = self.server, None
+            with contextlib.suppress(Exception):
+                await asyncio.to_thread(server.stop)
+
+    def info(self, hostname: str | None) -> MapInfo:
+        if self.server is None or self.scene is None:
+            reason = self.error or "the map is starting"
+            return MapInfo(available=False, url=None, reason=reason, pins=0, clients=0)
+        host = hostname or self.settings.host
+        if ":" in host:  # an IPv6 literal
+            host = f"[{host}]"
+        return MapInfo(
+            available=True,
+            url=f"http://{host}:{self.server.get_port()}/",
+            drones=sorted(self.scene.drones),
+            pins=len(self.scene.pins),
+            clients=len(self.server.get_clients()),
+            reason=None,
+            selected=self.scene.selected,
+        )
+
+    def select(self, sighting_id: str | None) -> None:
+        if self.scene is not None and self._loop is not None:
+            self._loop.call_soon_threadsafe(self.scene.select, sighting_id)
+
+    def _clicked(self, sighting_id: str) -> None:
+        """A pin was clicked in the scene (viser's thread): select it here and in every page."""
+        if self._loop is not None and self.scene is not None:
+            self._loop.call_soon_threadsafe(self.scene.select, sighting_id)
+        self.hub.publish_json({"type": "map_select", "data": {"sighting_id": sighting_id}})
+
+    async def _follow(self) -> None:
+        while True:
+            outbox = self.hub.connect()
+            try:
+                while True:
+                    message = await outbox.get()
+                    if isinstance(message, bytes):
+                        continue
+                    try:
+                        self._apply(json.loads(message) if isinstance(message, str) else message)
+                    except Exception:
+                        log.exception("map update failed")
+            except ClientTooSlowError:
+                log.warning("the map fell behind the live stream; it re-syncs")
+            finally:
+                self.hub.disconnect(outbox)
+
+    def _apply(self, message: dict[str, Any]) -> None:
+        assert self.scene is not None
+        kind, data = message.get("type"), message.get("data")
+        if not isinstance(data, dict):
+            return
+        if kind == "drone":
+            self.scene.drone(data)
+        elif kind == "sighting":
+            self.scene.sighting(data)
+        elif kind == "snapshot":
+            for drone in data.get("drones", []):
+                self.scene.drone(drone)

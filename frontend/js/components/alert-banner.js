@@ -1,0 +1,76 @@
+// A new sighting: a banner and a repeating tone (WebAudio, no sound file) until acknowledged.
+const BEEP_EVERY_MS = 1500;
+
+export class AlertBanner extends HTMLElement {
+  #alerts = [];
+  #timer = null;
+  #audio = null;
+
+  connectedCallback() {
+    if (this.childElementCount) return;
+    this.setAttribute("role", "alert");
+    this.hidden = true;
+    this.innerHTML = `
+      <span class="alert-text"></span>
+      <button type="button" class="alert-show">Show</button>
+      <button type="button" class="alert-ack">Acknowledge</button>`;
+    this.querySelector(".alert-ack").addEventListener("click", () =>
+      this.dispatchEvent(new CustomEvent("alert:acknowledge", { bubbles: true })),
+    );
+    this.querySelector(".alert-show").addEventListener("click", () => {
+      const last = this.#alerts.at(-1);
+      if (last) this.dispatchEvent(new CustomEvent("sighting:select", { bubbles: true, detail: { id: last.id, show: true } }));
+    });
+    // Browsers allow sound only after a user gesture; any click on the page unlocks it.
+    document.addEventListener("pointerdown", () => this.#unlock(), { once: true });
+  }
+
+  /** Idempotent: show the pending alerts, and beep while there are any. */
+  update(alerts) {
+    if (!this.childElementCount) return;
+    this.#alerts = alerts;
+    this.hidden = alerts.length === 0;
+    this.dataset.count = String(alerts.length);
+    if (alerts.length) {
+      const last = alerts.at(-1);
+      const more = alerts.length > 1 ? ` (+${alerts.length - 1} more)` : "";
+      this.querySelector(".alert-text").textContent =
+        `New sighting: drone ${last.drone}, score ${Math.round(last.score * 100)}%${more}`;
+      if (this.#timer === null) {
+        this.#beep();
+        this.#timer = setInterval(() => this.#beep(), BEEP_EVERY_MS);
+      }
+    } else if (this.#timer !== null) {
+      clearInterval(this.#timer);
+      this.#timer = null;
+    }
+  }
+
+  #unlock() {
+    try {
+      this.#audio ??= new AudioContext();
+      this.#audio.resume();
+    } catch {
+      this.#audio = null;
+    }
+  }
+
+  #beep() {
+    const ctx = this.#audio;
+    if (!ctx || ctx.state !== "running") return;
+    const t = ctx.currentTime;
+    for (const [offset, freq] of [[0, 880], [0.22, 1320]]) {
+      const osc = ctx.createOscillator();
+      const gain = ctx.createGain();
+      osc.frequency.value = freq;
+      gain.gain.setValueAtTime(0.0001, t + offset);
+      gain.gain.exponentialRampToValueAtTime(0.4, t + offset + 0.02);
+      gain.gain.exponentialRampToValueAtTime(0.0001, t + offset + 0.18);
+      osc.connect(gain).connect(ctx.destination);
+      osc.start(t + offset);
+      osc.stop(t + offset + 0.2);
+    }
+  }
+}
+
+customElements.define("sl-alert-banner", AlertBanner);
