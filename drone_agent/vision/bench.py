@@ -222,9 +222,10 @@ def bench_pipeline(frames: list[Any], n: int) -> dict[str, Any]:
                     },
                 )
 
-        # Interleaved twice, best of each: the machine is shared, and the best run is the least disturbed.
+        # Interleaved three times, best of each: the machine is shared, and the best run is the least
+        # disturbed (the pipeline needs both cores, so it suffers most from other load).
         a, s, p = [], [], []
-        for _ in range(2):
+        for _ in range(3):
             a.append(alone())
             s.append(serial())
             p.append(pipeline())
