@@ -1,6 +1,6 @@
 """The vision process: capture → detect → annotate + JPEG, never blocking, latest frame wins.
 
-    with VisionPipeline(SyntheticSource(), PipelineConfig(detector="ssdlite")) as vp:
+    with VisionPipeline(RenderSource(SyntheticScene()), PipelineConfig(detector="ssdlite")) as vp:
         r = vp.wait_result(timeout_s=5)          # VisionResult: jpeg, detections, counters
 
 Inside the vision process each stage is a thread (OpenCV and onnxruntime release the GIL), and
