@@ -40,7 +40,7 @@ def test_demo_serves_the_page_flies_a_drone_and_stops_cleanly_on_ctrl_c(tmp_path
             assert line or demo.poll() is None, "demo exited early"
         assert url in line, "demo did not print its URL"
         page = httpx.get(url, timeout=5)
-        assert page.status_code == 200 and "<sl-drone-list>" in page.text
+        assert page.status_code == 200 and "<title>Searchlight" in page.text and "js/app.js" in page.text
 
         rolls = set()
         with connect(f"ws://127.0.0.1:{port}/ws/live", open_timeout=5) as ws:
