@@ -14,7 +14,7 @@ import numpy as np
 
 from drone_agent.errors import StartupError
 from drone_agent.vision.detectors.base import Detection, Detector, Frame
-from drone_agent.vision.detectors.nms import nms
+from drone_agent.vision.detectors.nms import window_detections
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,19 +68,10 @@ class HogDetector(Detector):
                 gray, hitThreshold=0.0, winStride=(s, s), padding=(8, 8), scale=self.cfg.scale
             )
         with self.timer.stage("postprocess"):
-            if len(rects) == 0:
-                return []
-            r = np.asarray(rects, dtype=np.float64).reshape(-1, 4) / k
-            scores = 1.0 / (1.0 + np.exp(-np.asarray(weights, dtype=np.float64).reshape(-1)))
-            xyxy = np.stack([r[:, 0], r[:, 1], r[:, 0] + r[:, 2], r[:, 1] + r[:, 3]], axis=1)
-            ok = scores >= self.cfg.threshold
-            xyxy, scores = xyxy[ok], scores[ok]
-            keep = nms(xyxy, scores, self.cfg.nms_iou)
-            out = []
-            for i in keep:
-                x1, y1, x2, y2 = (float(v) for v in xyxy[i])
-                out.append(Detection(x1, y1, x2, y2, float(scores[i]), detector=self.name))
-            return out
+            cfg = self.cfg
+            return window_detections(
+                rects, weights, scale=k, threshold=cfg.threshold, nms_iou=cfg.nms_iou, detector=self.name
+            )
 
 
 def create_hog(cfg: HogConfig, name: str = "hog") -> HogDetector:

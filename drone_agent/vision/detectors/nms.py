@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from drone_agent.vision.detectors.base import Detection
+
 FloatArray = npt.NDArray[np.float32] | npt.NDArray[np.float64]
 
 
@@ -39,3 +41,26 @@ def nms(
         overlap = iou_matrix(boxes[i : i + 1], boxes[order[1:]])[0]
         order = order[1:][overlap <= iou_threshold]
     return np.asarray(keep, dtype=np.intp)
+
+
+def window_detections(
+    rects: object, margins: object, *, scale: float, threshold: float, nms_iou: float, detector: str
+) -> list[Detection]:
+    """Boxes from OpenCV's classic window detectors (HOG, Haar) as scored person detections.
+
+    ``rects`` are (x, y, w, h) in an image resized by ``scale``; ``margins`` are the classifier's raw
+    margins, mapped to (0, 1) with a logistic so every detector's threshold means the same kind of
+    thing.
+    """
+    r = np.asarray(rects, dtype=np.float64).reshape(-1, 4) / scale
+    if len(r) == 0:
+        return []
+    scores = 1.0 / (1.0 + np.exp(-np.asarray(margins, dtype=np.float64).reshape(-1)))
+    xyxy = np.stack([r[:, 0], r[:, 1], r[:, 0] + r[:, 2], r[:, 1] + r[:, 3]], axis=1)
+    ok = scores >= threshold
+    xyxy, scores = xyxy[ok], scores[ok]
+    out = []
+    for i in nms(xyxy, scores, nms_iou):
+        x1, y1, x2, y2 = (float(v) for v in xyxy[i])
+        out.append(Detection(x1, y1, x2, y2, float(scores[i]), detector=detector))
+    return out
