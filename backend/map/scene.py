@@ -39,9 +39,9 @@ class _DroneView:
     frame: Any
     track: list[tuple[float, float, float]] = field(default_factory=list)
     footprints: list[FloatArray] = field(default_factory=list)
-    last_pose_s: float = 0.0
-    last_track_s: float = 0.0
-    last_footprint_s: float = 0.0
+    last_pose_s: float = -math.inf
+    last_track_s: float = -math.inf
+    last_footprint_s: float = -math.inf
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import Any
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.db import transaction
-from backend.live.hub import ClientTooSlowError, LiveHub
+from backend.live.hub import ClientTooSlowError, LiveHub, Outbox
 from backend.map.scene import MapScene
 from backend.map.schemas import MapInfo
 from backend.settings import GcsSettings
@@ -26,6 +26,8 @@ from backend.sightings.schemas import SightingFilter
 log = logging.getLogger(__name__)
 
 INITIAL_SIGHTINGS = 2000
+# Viser retries the next port on any bind error and waits for its thread without a limit.
+START_TIMEOUT_S = 10.0
 
 
 class MapService:
@@ -45,13 +47,18 @@ class MapService:
             return
         self._loop = asyncio.get_running_loop()
         try:
-            self.server, self.scene = await asyncio.to_thread(self._open)
+            self.server, self.scene = await asyncio.wait_for(asyncio.to_thread(self._open), START_TIMEOUT_S)
+        except TimeoutError:
+            self.error = f"the map server did not start within {START_TIMEOUT_S:g} s"
+            log.error("%s; the ground station runs without the map", self.error)
+            return
         except Exception as e:
             self.error = f"the map server did not start: {e}"
             log.exception("map server did not start; the ground station runs without the map")
             return
         log.info("detection map on port %d", self.server.get_port())
-        self._task = asyncio.create_task(self._follow(), name="map-follow")
+        # Connected now, not when the task first runs: nothing published from here on is missed.
+        self._task = asyncio.create_task(self._follow(self.hub.connect()), name="map-follow")
 
     def _open(self) -> tuple[Any, MapScene]:
         import viser  # the agent's install has no viser: import only here
@@ -112,9 +119,8 @@ class MapService:
             self._loop.call_soon_threadsafe(self.scene.select, sighting_id)
         self.hub.publish_json({"type": "map_select", "data": {"sighting_id": sighting_id}})
 
-    async def _follow(self) -> None:
+    async def _follow(self, outbox: Outbox) -> None:
         while True:
-            outbox = self.hub.connect()
             try:
                 while True:
                     message = await outbox.get()
@@ -126,8 +132,11 @@ class MapService:
                         log.exception("map update failed")
             except ClientTooSlowError:
                 log.warning("the map fell behind the live stream; it re-syncs")
-            finally:
                 self.hub.disconnect(outbox)
+                outbox = self.hub.connect()
+            except asyncio.CancelledError:
+                self.hub.disconnect(outbox)
+                raise
 
     def _apply(self, message: dict[str, Any]) -> None:
         assert self.scene is not None

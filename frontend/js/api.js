@@ -2,7 +2,7 @@
 
 export class ApiError extends Error {
   constructor(status, body) {
-    super(body?.detail ?? body?.error ?? `HTTP ${status}`);
+    super(body?.message ?? body?.detail ?? `HTTP ${status}`);
     this.status = status;
     this.body = body;
   }
@@ -19,7 +19,7 @@ export async function request(path, { method = "GET", body } = {}) {
   let parsed = null;
   const type = response.headers.get("content-type") ?? "";
   if (type.includes("json")) parsed = await response.json();
-  else if (response.status !== 204) parsed = { detail: await response.text() };
+  else if (response.status !== 204) parsed = { message: await response.text() };
   return { status: response.status, body: parsed };
 }
 

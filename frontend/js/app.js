@@ -280,7 +280,7 @@ async function runStep({ axis, size }) {
     body: { axis, size_deg: size, duration_s: 2 },
   });
   if (status !== 200) {
-    view.step = { state: "refused", message: body?.detail ?? `HTTP ${status}` };
+    view.step = { state: "refused", message: body?.message ?? body?.detail ?? `HTTP ${status}` };
     render();
     return;
   }
@@ -374,7 +374,7 @@ function start() {
 async function login({ username, password }) {
   const { status, body } = await request("/api/auth/login", { method: "POST", body: { username, password } });
   if (status !== 200) {
-    $("sl-login-form").update(body?.detail ?? `login failed (HTTP ${status})`);
+    $("sl-login-form").update(body?.message ?? body?.detail ?? `login failed (HTTP ${status})`);
     return;
   }
   $("sl-login-form").update(null);

@@ -1267,7 +1267,7 @@ export const SCHEMAS = {
         "type": "object"
       },
       "EstimatedPosition": {
-        "description": "Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius.",
+        "description": "Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius, ``radius_m``\nthe radius of the 95 % circle; ``observations`` frames were fused into it (1: a single frame).",
         "properties": {
           "east_m": {
             "anyOf": [
@@ -1311,8 +1311,32 @@ export const SCHEMAS = {
                 "type": "null"
               }
             ],
-            "description": "from the launch point, when there is no GPS",
+            "description": "metres north of the drone's launch point",
             "title": "North M"
+          },
+          "observations": {
+            "default": 1,
+            "title": "Observations",
+            "type": "integer"
+          },
+          "radius_m": {
+            "anyOf": [
+              {
+                "type": "number"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "default": null,
+            "description": "radius of the 95 % confidence circle, m",
+            "title": "Radius M"
+          },
+          "relative": {
+            "default": true,
+            "description": "True: only north/east of the launch point are known",
+            "title": "Relative",
+            "type": "boolean"
           },
           "uncertainty_m": {
             "anyOf": [
@@ -1511,7 +1535,7 @@ export const SCHEMAS = {
         "type": "object"
       },
       "EstimatedPosition": {
-        "description": "Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius.",
+        "description": "Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius, ``radius_m``\nthe radius of the 95 % circle; ``observations`` frames were fused into it (1: a single frame).",
         "properties": {
           "east_m": {
             "anyOf": [
@@ -1555,8 +1579,32 @@ export const SCHEMAS = {
                 "type": "null"
               }
             ],
-            "description": "from the launch point, when there is no GPS",
+            "description": "metres north of the drone's launch point",
             "title": "North M"
+          },
+          "observations": {
+            "default": 1,
+            "title": "Observations",
+            "type": "integer"
+          },
+          "radius_m": {
+            "anyOf": [
+              {
+                "type": "number"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "default": null,
+            "description": "radius of the 95 % confidence circle, m",
+            "title": "Radius M"
+          },
+          "relative": {
+            "default": true,
+            "description": "True: only north/east of the launch point are known",
+            "title": "Relative",
+            "type": "boolean"
           },
           "uncertainty_m": {
             "anyOf": [

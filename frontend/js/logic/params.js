@@ -16,7 +16,7 @@ export const LOOPS = [
 ];
 
 /** The PID_TUNING telemetry the tuning screen asks for: every axis, fast enough for a 20 Hz plot. */
-export const PID_STREAM = { GCS_PID_MASK: 15, SR_PID_HZ: 25 };
+export const PID_STREAM = { GCS_PID_MASK: 15, SR_PID_HZ: 30 };
 
 /** Slider step: a hundredth of the range, rounded to 1, 2 or 5 × a power of ten. */
 export function sliderStep(def) {
@@ -35,7 +35,7 @@ export function sliderStep(def) {
  */
 export function changeOutcome(status, body, oldValue) {
   if (status === 200) return { state: "applied", value: body.value, reason: null };
-  const reason = body?.detail ?? body?.error ?? `HTTP ${status}`;
+  const reason = body?.message ?? body?.detail ?? `HTTP ${status}`;
   if (status === 422) return { state: "refused", value: oldValue, reason };
   if (status === 504) return { state: "timeout", value: oldValue, reason };
   return { state: "error", value: oldValue, reason };
