@@ -10,6 +10,7 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from backend.auth.routes import router as auth_router
+from backend.coverage.routes import router as coverage_router
 from backend.drones.routes import router as drones_router
 from backend.errors import install_error_handlers
 from backend.flights.routes import router as flights_router
@@ -43,6 +44,7 @@ def create_app(station: GroundStation) -> FastAPI:
         params_router,
         flights_router,
         sightings_router,
+        coverage_router,
         live_router,
         map_router,
         agent_router,

@@ -15,6 +15,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
+from backend.coverage.service import CoverageService
 from backend.drones.state import DroneRegistry
 from backend.flights import service as flights_service
 from backend.flights.recorder import FlightRecorder
@@ -71,6 +72,7 @@ class GroundStation:
         # The frame size each drone last reported; sightings carry boxes in those pixels.
         self.frame_sizes: dict[int, tuple[float, float]] = {}
         self.agent_counters = StreamCounters()
+        self.coverage = CoverageService(self.sessions, self.hub)
         self.map = MapService(settings, self.hub, self.sessions)
         self._tasks: list[asyncio.Task[None]] = []
 

@@ -3,12 +3,18 @@
     flight loop (own thread, fixed rate)  ->  snapshot()  ->  MAVLink link (own thread)  ->  GCS
     camera/detector  ->  uplink (own thread: frames, sightings via the on-disk spool)   ->  GCS
 
+In the simulator the search mission (:mod:`drone_agent.mission.live`) flies a lawnmower plan over a
+field with people; its camera and detector run in their own process, and what they find goes out
+as sightings with positions, and as searched-area footprints. ``--no-sim-mission`` keeps the
+synthetic camera instead.
+
 The flight loop never waits for anything else: the link reads frozen snapshots and hands requests
 back through ``FlightLoop.call_soon``, which the next tick runs on the loop's own thread.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -28,16 +34,21 @@ from drone_agent.control.loop import (
     try_realtime_priority,
 )
 from drone_agent.errors import StartupError
+from drone_agent.geo.geolocate import LocalTangentPlane
 from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint
 from drone_agent.link.params import ParamDef, ParamStore
 from drone_agent.link.signing import load_key
 from drone_agent.link.telemetry import LinkStage
+from drone_agent.mission.live import LiveMission, LiveMissionSettings
 from drone_agent.protocol import Pose
 from drone_agent.sensors.base import FlightHardware
 
 log = logging.getLogger(__name__)
 
 SUPERVISOR_PERIOD_S = 0.1
+# The ground station's heartbeat comes once a second: a link is lost after three missed ones (as
+# the station's own link timeout), not one late beat on a busy machine.
+LINK_TIMEOUT_S = 3.0
 
 
 EARTH_RADIUS_M = 6_371_000.0
@@ -46,8 +57,12 @@ EARTH_RADIUS_M = 6_371_000.0
 def build_hardware(settings: AgentSettings) -> FlightHardware:
     if settings.sim:
         from drone_agent.sim.hardware import SimHardware
+        from drone_agent.sim.sensors import SonarNoise
 
-        return SimHardware(seed=settings.seed, realtime=True)
+        # At search height the sonar hears nothing; a spurious short echo up there would pull the
+        # height estimate down, so the mission's simulated sonar has no outliers (as the bench's).
+        noise = SonarNoise(outlier_p=0.0) if settings.sim_mission else None
+        return SimHardware(seed=settings.seed, realtime=True, sonar_noise=noise)
     try:
         from drone_agent.sensors.pi import PiHardware
 
@@ -93,14 +108,16 @@ class SimGps:
         assert isinstance(hardware, SimHardware)
         self.hardware = hardware
         self.home_fix = home
+        # The same local tangent plane as the sightings' positions, so drone and pins line up.
+        self.ltp = LocalTangentPlane(home.lat_deg, home.lon_deg, home.alt_msl_m)
 
     def fix(self) -> GlobalFix:
         t = self.hardware.truth()
         north, east, down = t.position_ned_m
-        lat0 = math.radians(self.home_fix.lat_deg)
+        lat, lon, _ = self.ltp.to_geodetic(north, east)
         return GlobalFix(
-            lat_deg=self.home_fix.lat_deg + math.degrees(north / EARTH_RADIUS_M),
-            lon_deg=self.home_fix.lon_deg + math.degrees(east / (EARTH_RADIUS_M * math.cos(lat0))),
+            lat_deg=lat,
+            lon_deg=lon,
             alt_msl_m=self.home_fix.alt_msl_m - down,
             relative_alt_m=-down,
             velocity_ned_mps=t.velocity_ned_mps,
@@ -156,7 +173,11 @@ class Agent:
             defaults={"SR_ATT_HZ": settings.attitude_hz},
         )
         self.hardware = build_hardware(settings)
-        self.flight = FlightLoop(FlightConfig(rate_hz=self.params.get("LOOP_RATE")), self.hardware)
+        mission = settings.sim and settings.sim_mission
+        config = FlightConfig(rate_hz=self.params.get("LOOP_RATE"), link_timeout_s=LINK_TIMEOUT_S)
+        if mission:  # the laser rangefinder holds height above the sonar's reach
+            config = dataclasses.replace(config, max_altitude_m=settings.mission_altitude_m + 5.0)
+        self.flight = FlightLoop(config, self.hardware)
         current = self.flight.gains()
         for name, value in self.params.gains().items():  # before the loop runs: no race
             if value != current[name]:
@@ -194,14 +215,27 @@ class Agent:
                 jpeg_quality=round(self.params.get("UPL_JPEG_Q")),
                 max_width=round(self.params.get("UPL_MAX_W")),
             )
-            if settings.sim:
+            if settings.sim and not mission:
                 from drone_agent.link.synthetic import SyntheticCamera
 
                 self.camera = SyntheticCamera(
                     self.uplink.offer, fps=settings.frame_hz, pose=self.pose, seed=settings.seed
                 )
-        self.pilot = DemoPilot(self.flight) if settings.sim and settings.sim_autopilot else None
+        self.mission: LiveMission | None = None
+        if mission:
+            self.mission = LiveMission(
+                mission_settings(settings),
+                self.flight,
+                self.hardware,
+                self.uplink,
+                settings.system_id,
+                self.gps.ltp if self.gps else None,
+            )
+        self.pilot = (
+            DemoPilot(self.flight) if settings.sim and settings.sim_autopilot and not mission else None
+        )
         self.stopping = threading.Event()
+        self._links_up = False
 
     def pose(self) -> Pose:
         """The pose a frame is tagged with at capture."""
@@ -232,10 +266,17 @@ class Agent:
             self.endpoint.record(self.settings.tlog)
         self.flight_stage.start()
         self.link.start()
+        self._links_up = True
         if self.uplink is not None:
             self.uplink.start()
         if self.camera is not None:
             self.camera.start()
+        if self.mission is not None:
+            try:
+                self.mission.start()
+            except StartupError:
+                self._stop_stages()
+                raise
         log.info(
             "agent %d up: MAVLink %s%s",
             self.settings.system_id,
@@ -247,13 +288,24 @@ class Agent:
                 if self.pilot is not None:
                     self.pilot.step(time.monotonic())
         finally:
-            if self.camera is not None:
-                self.camera.stop()
-            if self.uplink is not None:
-                self.uplink.stop()
-                stats = self.uplink.stats()
-                log.info("uplink: %s", stats)
-                (self.settings.data_dir / "uplink-stats.json").write_text(json.dumps(stats))
+            self._stop_stages()
+        return 0
+
+    def _stop_stages(self) -> None:
+        """In reverse order of starting."""
+        if self.mission is not None:
+            self.mission.stop()
+            self.mission = None
+        if self.camera is not None:
+            self.camera.stop()
+        if self.uplink is not None:
+            self.uplink.stop()
+            stats = self.uplink.stats()
+            log.info("uplink: %s", stats)
+            (self.settings.data_dir / "uplink-stats.json").write_text(json.dumps(stats))
+            self.uplink = None
+        if self._links_up:
+            self._links_up = False
             self.link.stop()
             self.flight_stage.stop()
             self.endpoint.close()
@@ -265,11 +317,40 @@ class Agent:
                 c.malformed,
                 c.signing_refused,
             )
-        return 0
 
     def request_stop(self, signum: int, _frame: FrameType | None) -> None:
         log.info("stopping on signal %d", signum)
         self.stopping.set()
+
+
+def mission_settings(settings: AgentSettings) -> LiveMissionSettings:
+    """The real-time mission from the agent's settings."""
+    from drone_agent.geo.cluster import ClusterConfig
+    from drone_agent.mission.detection import default_detector
+    from drone_agent.mission.planner import SearchArea
+    from drone_agent.mission.run import MissionConfig
+
+    cfg = MissionConfig(
+        area=SearchArea(*settings.mission_area_m),
+        altitude_m=settings.mission_altitude_m,
+        speed_mps=settings.mission_speed_mps,
+        lane_spacing_m=settings.mission_lane_spacing_m,
+        cluster=ClusterConfig(
+            min_observations=settings.mission_min_observations, high_score=settings.mission_high_score
+        ),
+        seed=settings.seed,
+    )
+    return LiveMissionSettings(
+        mission=cfg,
+        people=settings.sim_people,
+        placed=tuple(settings.sim_people_at),
+        sprite=settings.sim_people_sprite,
+        world_seed=settings.seed,
+        camera_fps=settings.camera_fps,
+        detector=default_detector(settings.detector, settings.detector_threshold, settings.detector_tile_px),
+        detector_explicit=settings.detector is not None,
+        fly=settings.sim_autopilot,
+    )
 
 
 def run_agent(settings: AgentSettings) -> int:

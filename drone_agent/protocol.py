@@ -4,7 +4,8 @@ Both sides import these models; the browser's copies are generated from their JS
 
 Wire format (``/ws/agent`` on the ground station):
 
-- text messages are one JSON object with a ``type`` field (``hello``, ``sighting``, ``ack``, ...);
+- text messages are one JSON object with a ``type`` field (``hello``, ``sighting``,
+  ``sighting_update``, ``coverage``, ``ack``);
 - binary messages carry a JPEG: 4-byte big-endian length of a JSON header, the header (a
   :class:`FrameMeta` or a :class:`SightingSnapshot`), then the JPEG bytes.
 """
@@ -72,8 +73,24 @@ class FrameMeta(_Message):
     frames_dropped: int = 0
 
 
+class GroundPosition(_Message):
+    """Where on the ground a sighting is: metres north/east of the drone's home (launch) point, the
+    radius (m) of the 95 % circle, and latitude/longitude when home is known on the globe."""
+
+    north_m: float
+    east_m: float
+    radius_m: float = Field(ge=0.0, description="radius of the 95 % confidence circle, m")
+    relative: bool = Field(default=True, description="True: only north/east of the launch point are known")
+    lat_deg: float | None = Field(default=None, ge=-90.0, le=90.0)
+    lon_deg: float | None = Field(default=None, ge=-180.0, le=180.0)
+
+
 class Sighting(_Message):
-    """A detection event, durable on the agent until the ground station acknowledges its id."""
+    """A detection event, durable on the agent until the ground station acknowledges its id.
+
+    ``detection`` and ``frame_id`` are the best observation (its crop is the snapshot); ``position``
+    is the fused estimate over ``observations`` frames, when the agent geolocated it.
+    """
 
     type: Literal["sighting"] = "sighting"
     sighting_id: str = Field(min_length=8, max_length=64, description="agent-assigned, unique")
@@ -83,6 +100,47 @@ class Sighting(_Message):
     detection: Detection
     pose: Pose | None
     has_snapshot: bool = False
+    position: GroundPosition | None = None
+    observations: int = Field(default=1, ge=1, description="frames this person was seen in")
+
+
+class SightingUpdate(_Message):
+    """A raised sighting seen again: the whole current state (not a delta), so the newest wins and
+    a lost update is repaired by the next. Acknowledged by ``sighting_id`` like a sighting."""
+
+    type: Literal["sighting_update"] = "sighting_update"
+    sighting_id: str = Field(min_length=8, max_length=64)
+    drone_id: int
+    last_seen: float = Field(description="Unix time of the newest observation, seconds")
+    observations: int = Field(ge=1)
+    position: GroundPosition
+    best_score: float = Field(ge=0.0, le=1.0)
+
+
+class Footprint(_Message):
+    """The ground one processed frame searched: a polygon of (north, east) metres of home, and the
+    same corners as (lat, lon) degrees when home is known on the globe."""
+
+    frame_id: int
+    capture_time: float
+    polygon_ne_m: list[tuple[float, float]] = Field(min_length=3)
+    polygon_deg: list[tuple[float, float]] | None = None
+
+
+class Home(_Message):
+    lat_deg: float = Field(ge=-90.0, le=90.0)
+    lon_deg: float = Field(ge=-180.0, le=180.0)
+    alt_m: float = 0.0
+
+
+class Coverage(_Message):
+    """Searched-area footprints since the last coverage message (batched; a slow link delays, never
+    reorders them). ``home`` is the origin of the metres; None without GPS."""
+
+    type: Literal["coverage"] = "coverage"
+    drone_id: int
+    home: Home | None
+    footprints: list[Footprint]
 
 
 class SightingSnapshot(_Message):
@@ -99,7 +157,7 @@ class Ack(_Message):
     sighting_ids: list[str]
 
 
-AgentText = Annotated[Hello | Sighting, Field(discriminator="type")]
+AgentText = Annotated[Hello | Sighting | SightingUpdate | Coverage, Field(discriminator="type")]
 GcsText = Ack
 BinaryHeader = Annotated[FrameMeta | SightingSnapshot, Field(discriminator="type")]
 

@@ -3,6 +3,9 @@
 Sightings are written first, then acknowledged by id, then broadcast: the agent forgets a sighting
 only once it is in the database. Under load, sightings that queue up while a write runs go into the
 next write together, so the database sees a few larger transactions instead of many small ones.
+Updates of a raised sighting (more observations, a refined position) go the same way and are
+acknowledged by the sighting's id. Coverage footprints feed the ground station's searched-area
+grids (in memory) and go to the live hub as they come; the coverage summary is coalesced there.
 Frames are never stored: they go straight to the live hub, where each browser keeps only the latest.
 """
 
@@ -29,6 +32,8 @@ router = APIRouter()
 MAX_BATCH = 200
 QUEUE_LIMIT = 1000
 
+Durable = protocol.Sighting | protocol.SightingUpdate
+
 
 @router.websocket("/ws/agent")
 async def agent_stream(websocket: WebSocket) -> None:
@@ -38,7 +43,7 @@ async def agent_stream(websocket: WebSocket) -> None:
         return
     await websocket.accept()
     # The writer applies back-pressure: when the queue is full, reading stops until it drains.
-    queue: asyncio.Queue[protocol.Sighting | tuple[str, bytes] | None] = asyncio.Queue(QUEUE_LIMIT)
+    queue: asyncio.Queue[Durable | tuple[str, bytes] | None] = asyncio.Queue(QUEUE_LIMIT)
     writer = asyncio.create_task(_write(station, websocket, queue), name="agent-writer")
     counters: StreamCounters = station.agent_counters
     try:
@@ -60,6 +65,8 @@ async def agent_stream(websocket: WebSocket) -> None:
                     if parsed.protocol != protocol.PROTOCOL_VERSION:
                         await websocket.close(code=1002, reason=f"protocol {protocol.PROTOCOL_VERSION} only")
                         break
+                elif isinstance(parsed, protocol.Coverage):
+                    _coverage(station, parsed)
                 else:
                     await queue.put(parsed)
             elif message.get("bytes") is not None:
@@ -86,6 +93,22 @@ async def agent_stream(websocket: WebSocket) -> None:
             writer.cancel()
 
 
+def _coverage(station: GroundStation, message: protocol.Coverage) -> None:
+    flight_id = station.recorder.flight_of(message.drone_id)
+    station.coverage.add(message, flight_id)
+    station.hub.publish_json(
+        {
+            "type": "footprints",
+            "data": {
+                "drone": message.drone_id,
+                "flight_id": flight_id,
+                "home": message.home.model_dump() if message.home else None,
+                "footprints": [f.model_dump() for f in message.footprints],
+            },
+        }
+    )
+
+
 def _publish_frame(station: GroundStation, header: protocol.FrameMeta, data: bytes) -> None:
     station.frame_sizes[header.drone_id] = (float(header.width), float(header.height))
     hub = station.hub
@@ -110,11 +133,11 @@ def _publish_frame(station: GroundStation, header: protocol.FrameMeta, data: byt
 async def _write(
     station: GroundStation,
     websocket: WebSocket,
-    queue: asyncio.Queue[protocol.Sighting | tuple[str, bytes] | None],
+    queue: asyncio.Queue[Durable | tuple[str, bytes] | None],
 ) -> None:
     done = False
     while not done:
-        batch: list[protocol.Sighting] = []
+        batch: list[Durable] = []
         snapshots: list[tuple[str, bytes]] = []
         item = await queue.get()
         while True:
@@ -142,12 +165,16 @@ async def _write(
 
 
 def _store(
-    station: GroundStation, batch: list[protocol.Sighting], snapshots: list[tuple[str, bytes]]
+    station: GroundStation, batch: list[Durable], snapshots: list[tuple[str, bytes]]
 ) -> tuple[list[SightingOut], list[str]]:
+    sightings = [s for s in batch if isinstance(s, protocol.Sighting)]
+    updates = [u for u in batch if isinstance(u, protocol.SightingUpdate)]
     with transaction(station.sessions) as session:
         ids = service.ingest(
-            session, batch, station.geolocator, station.frame_size, station.recorder.flight_of
+            session, sightings, station.geolocator, station.frame_size, station.recorder.flight_of
         )
+        # After the inserts: an update in the same batch as its sighting finds it.
+        ids += service.apply_updates(session, updates)
         attached = []
         for sighting_id, jpeg in snapshots:
             if service.attach_snapshot(session, sighting_id, jpeg):

@@ -5,6 +5,7 @@ from backend.models.drone import Drone
 from backend.models.flight import Event, Flight, TelemetrySample
 from backend.models.operator import ROLES, Operator, OperatorToken
 from backend.models.params import ParamChange
+from backend.models.search_area import SearchArea
 from backend.models.sighting import REVIEW_STATUSES, Observation, Sighting
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "Operator",
     "OperatorToken",
     "ParamChange",
+    "SearchArea",
     "Sighting",
     "TelemetrySample",
 ]

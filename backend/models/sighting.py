@@ -45,6 +45,12 @@ class Sighting(Base):
     north_m: Mapped[float | None] = mapped_column(Float)
     east_m: Mapped[float | None] = mapped_column(Float)
     uncertainty_m: Mapped[float | None] = mapped_column(Float, doc="1-sigma horizontal radius")
+    observations: Mapped[int | None] = mapped_column(
+        Integer, doc="frames the agent fused into the position (None: one frame, located here)"
+    )
+    position_relative: Mapped[bool | None] = mapped_column(
+        doc="True: north/east of the launch point only, no latitude/longitude"
+    )
     drone_alt_m: Mapped[float | None] = mapped_column(Float, doc="height above ground at capture")
     status: Mapped[str] = mapped_column(String(16), default="new", index=True)
     reviewer: Mapped[str | None] = mapped_column(String(64))

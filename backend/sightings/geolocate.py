@@ -1,102 +1,115 @@
-"""Where on the ground a detection is: a ray through the box's centre, from the drone's pose, to flat ground.
+"""Where on the ground a sighting is, by :mod:`drone_agent.geo` — the one geolocation implementation.
 
-Assumes a camera looking straight down, fixed to the body: image up is body forward (x, FRD) and
-image right is body right (y). Angles in radians, NED; altitude is height above ground (metres).
-Pure math, no I/O.
+The agent's mission fuses each person's observations and sends the position with the sighting;
+that is used as sent. A sighting without one (an older agent, a camera stream without a mission) is
+geolocated here from its pose with the same camera model and error propagation as on the drone: a
+camera fixed to the body (``depression_deg`` below the body's horizontal plane, 90 = looking
+straight down), the box's ground-contact pixel, flat ground at the sonar height.
+
+The few ray helpers the map's footprint drawing uses are kept here, on top of the same camera model.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+from drone_agent import protocol
+from drone_agent.geo.camera import Camera, Intrinsics, Mount
+from drone_agent.geo.camera import body_to_ned as _rotation
+from drone_agent.geo.geolocate import (
+    CHI2_95_2D_SQRT,
+    CapturePose,
+    ErrorModel,
+    LocalTangentPlane,
+    box_ground_pixel,
+    geolocate,
+)
 
 EARTH_RADIUS_M = 6_371_008.8
-# How much of the attitude estimate and the sonar height we trust (1-sigma).
-ATTITUDE_SIGMA_RAD = math.radians(2.0)
-ALTITUDE_SIGMA_FRACTION = 0.05
-ALTITUDE_SIGMA_M = 0.1
-# Rays flatter than this never meet the ground close enough to matter.
-MIN_DOWN_COMPONENT = 0.1
 
 
 @dataclass(frozen=True)
 class GroundFix:
+    """North/east (m of the drone's home), 1-σ horizontal uncertainty (m), lat/lon when known."""
+
     north_m: float
     east_m: float
     uncertainty_m: float
     lat_deg: float | None = None
     lon_deg: float | None = None
+    relative: bool = True
+    observations: int | None = None
 
 
+def from_agent(position: protocol.GroundPosition, observations: int | None = None) -> GroundFix:
+    """The agent's fused position; the 95 % radius becomes a 1-σ uncertainty."""
+    return GroundFix(
+        position.north_m,
+        position.east_m,
+        position.radius_m / CHI2_95_2D_SQRT,
+        position.lat_deg,
+        position.lon_deg,
+        position.relative,
+        observations,
+    )
+
+
+def camera_for(
+    frame_size: tuple[float, float], hfov_deg: float, vfov_deg: float, depression_deg: float = 90.0
+) -> Camera:
+    """A pinhole camera for frames of ``frame_size`` (w, h px) with the given fields of view (deg)."""
+    w, h = frame_size
+    fx = 0.5 * w / math.tan(0.5 * math.radians(hfov_deg))
+    fy = 0.5 * h / math.tan(0.5 * math.radians(vfov_deg))
+    k = Intrinsics(max(1, round(w)), max(1, round(h)), fx, fy, 0.5 * (w - 1), 0.5 * (h - 1))
+    return Camera(k, Mount.oblique(depression_deg))
+
+
+def locate_pose(
+    camera: Camera,
+    pose: protocol.Pose,
+    detection: protocol.Detection,
+    errors: ErrorModel,
+    anchor: str = "bottom",
+) -> GroundFix | None:
+    """A single frame's estimate for ``detection`` seen from ``pose``; None without a height or when
+    the ray misses the ground. Lat/lon come from the pose's own lat/lon as the local origin."""
+    if pose.altitude_m is None:
+        return None
+    capture = CapturePose(
+        pose.roll_rad, pose.pitch_rad, pose.yaw_rad, pose.altitude_m, pose.north_m or 0.0, pose.east_m or 0.0
+    )
+    u, v = box_ground_pixel(detection.x1, detection.y1, detection.x2, detection.y2, anchor)
+    est = geolocate(camera, capture, u, v, errors)
+    if est is None:
+        return None
+    fix = GroundFix(est.north_m, est.east_m, est.sigma_m)
+    if pose.lat_deg is not None and pose.lon_deg is not None and -90.0 < pose.lat_deg < 90.0:
+        # The pose's lat/lon is where the drone was: place the offset from there.
+        ltp = LocalTangentPlane(pose.lat_deg, pose.lon_deg)
+        lat, lon, _ = ltp.to_geodetic(est.north_m - capture.north_m, est.east_m - capture.east_m)
+        fix = replace(fix, lat_deg=lat, lon_deg=lon, relative=False)
+    return fix
+
+
+# Ray helpers (the map's footprint outline) -----------------------------------------------------------------
 def pixel_ray_body(
     u_px: float, v_px: float, width_px: float, height_px: float, hfov_rad: float, vfov_rad: float
 ) -> tuple[float, float, float]:
-    """The ray through pixel (u, v), body FRD, scaled so its down component is 1."""
-    right = (u_px - width_px / 2) / (width_px / 2) * math.tan(hfov_rad / 2)
-    forward = (height_px / 2 - v_px) / (height_px / 2) * math.tan(vfov_rad / 2)
-    return forward, right, 1.0
+    """The ray through pixel (u, v) of a downward camera (image top = nose), body FRD, scaled so its
+    down component is 1. Pixel (0, 0) is the frame's top-left corner, (width, height) its bottom-right."""
+    fx = 0.5 * width_px / math.tan(0.5 * hfov_rad)
+    fy = 0.5 * height_px / math.tan(0.5 * vfov_rad)
+    k = Intrinsics(1, 1, fx, fy, 0.5 * width_px, 0.5 * height_px)  # corners, not pixel centres
+    ray = Camera(k, Mount.nadir()).rays_body(u_px, v_px)
+    down = float(ray[2])
+    return float(ray[0]) / down, float(ray[1]) / down, 1.0
 
 
 def body_to_ned(
     vec: tuple[float, float, float], roll: float, pitch: float, yaw: float
 ) -> tuple[float, float, float]:
-    """Rotate a body FRD vector into NED (ZYX Euler angles)."""
-    x, y, z = vec
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(roll),
-        math.sin(roll),
-        math.cos(pitch),
-        math.sin(pitch),
-        math.cos(yaw),
-        math.sin(yaw),
-    )
-    n = cy * cp * x + (cy * sp * sr - sy * cr) * y + (cy * sp * cr + sy * sr) * z
-    e = sy * cp * x + (sy * sp * sr + cy * cr) * y + (sy * sp * cr - cy * sr) * z
-    d = -sp * x + cp * sr * y + cp * cr * z
-    return n, e, d
-
-
-def offset_latlon(lat_deg: float, lon_deg: float, north_m: float, east_m: float) -> tuple[float, float]:
-    """A point ``north_m``/``east_m`` from (lat, lon): flat-earth, fine over a few kilometres."""
-    dlat = math.degrees(north_m / EARTH_RADIUS_M)
-    dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat_deg))))
-    return lat_deg + dlat, lon_deg + dlon
-
-
-def locate(
-    *,
-    box_center_px: tuple[float, float],
-    frame_size_px: tuple[float, float],
-    roll_rad: float,
-    pitch_rad: float,
-    yaw_rad: float,
-    altitude_m: float,
-    hfov_rad: float,
-    vfov_rad: float,
-    position_sigma_m: float,
-    lat_deg: float | None = None,
-    lon_deg: float | None = None,
-    drone_north_m: float | None = None,
-    drone_east_m: float | None = None,
-) -> GroundFix | None:
-    """The ground point seen at ``box_center_px``; None when the ray misses the ground or inputs are bad."""
-    values = (roll_rad, pitch_rad, yaw_rad, altitude_m, *box_center_px)
-    if not all(math.isfinite(v) for v in values) or altitude_m <= 0:
-        return None
-    ray = pixel_ray_body(*box_center_px, *frame_size_px, hfov_rad, vfov_rad)
-    n, e, d = body_to_ned(ray, roll_rad, pitch_rad, yaw_rad)
-    norm = math.sqrt(n * n + e * e + d * d)
-    if d / norm < MIN_DOWN_COMPONENT:
-        return None
-    north, east = altitude_m * n / d, altitude_m * e / d
-    # Off-nadir angle: the further out, the more an attitude or height error moves the point.
-    tan_off = math.hypot(north, east) / altitude_m
-    sigma_angle = altitude_m * ATTITUDE_SIGMA_RAD * (1 + tan_off * tan_off)
-    sigma_alt = (ALTITUDE_SIGMA_FRACTION * altitude_m + ALTITUDE_SIGMA_M) * tan_off
-    uncertainty = math.sqrt(position_sigma_m**2 + sigma_angle**2 + sigma_alt**2)
-    base_n, base_e = drone_north_m or 0.0, drone_east_m or 0.0
-    fix = GroundFix(north_m=base_n + north, east_m=base_e + east, uncertainty_m=uncertainty)
-    if lat_deg is not None and lon_deg is not None:
-        lat, lon = offset_latlon(lat_deg, lon_deg, north, east)
-        return GroundFix(fix.north_m, fix.east_m, uncertainty, lat, lon)
-    return fix
+    """Rotate a body FRD vector into NED (ZYX Euler angles, rad)."""
+    out = _rotation(roll, pitch, yaw) @ vec
+    return float(out[0]), float(out[1]), float(out[2])

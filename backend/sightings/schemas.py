@@ -22,13 +22,17 @@ class Box(BaseModel):
 
 
 class EstimatedPosition(BaseModel):
-    """Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius."""
+    """Where the person probably is. ``uncertainty_m`` is the 1-sigma horizontal radius, ``radius_m``
+    the radius of the 95 % circle; ``observations`` frames were fused into it (1: a single frame)."""
 
     lat_deg: float | None
     lon_deg: float | None
-    north_m: float | None = Field(description="from the launch point, when there is no GPS")
+    north_m: float | None = Field(description="metres north of the drone's launch point")
     east_m: float | None
     uncertainty_m: float | None
+    radius_m: float | None = Field(None, description="radius of the 95 % confidence circle, m")
+    observations: int = 1
+    relative: bool = Field(True, description="True: only north/east of the launch point are known")
 
 
 class SightingOut(BaseModel):

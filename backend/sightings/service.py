@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from typing import Any
@@ -25,40 +24,35 @@ from backend.sightings.schemas import (
     SortKey,
 )
 from drone_agent import protocol
+from drone_agent.geo.geolocate import CHI2_95_2D_SQRT, ErrorModel
 
 DEFAULT_FRAME_SIZE = (640.0, 480.0)
 
 
 class Geolocator:
-    """Camera model settings for :func:`geolocate.locate`."""
+    """A sighting's position: the agent's fused one when it sent it, else one frame's estimate by
+    :mod:`drone_agent.geo` with the ground station's camera settings (downward camera)."""
 
-    def __init__(self, hfov_deg: float, vfov_deg: float, position_sigma_m: float) -> None:
-        self.hfov_rad = math.radians(hfov_deg)
-        self.vfov_rad = math.radians(vfov_deg)
-        self.position_sigma_m = position_sigma_m
+    def __init__(
+        self, hfov_deg: float, vfov_deg: float, position_sigma_m: float, depression_deg: float = 90.0
+    ) -> None:
+        self.hfov_deg = hfov_deg
+        self.vfov_deg = vfov_deg
+        self.depression_deg = depression_deg
+        self.errors = ErrorModel(position_m=position_sigma_m)
 
     def locate(
         self, sighting: protocol.Sighting, frame_size: tuple[float, float]
     ) -> geolocate.GroundFix | None:
+        if sighting.position is not None:
+            return geolocate.from_agent(sighting.position, sighting.observations)
         pose = sighting.pose
         if pose is None or pose.altitude_m is None:
             return None
-        det = sighting.detection
-        return geolocate.locate(
-            box_center_px=((det.x1 + det.x2) / 2, (det.y1 + det.y2) / 2),
-            frame_size_px=frame_size,
-            roll_rad=pose.roll_rad,
-            pitch_rad=pose.pitch_rad,
-            yaw_rad=pose.yaw_rad,
-            altitude_m=pose.altitude_m,
-            hfov_rad=self.hfov_rad,
-            vfov_rad=self.vfov_rad,
-            position_sigma_m=self.position_sigma_m,
-            lat_deg=pose.lat_deg,
-            lon_deg=pose.lon_deg,
-            drone_north_m=pose.north_m,
-            drone_east_m=pose.east_m,
-        )
+        camera = geolocate.camera_for(frame_size, self.hfov_deg, self.vfov_deg, self.depression_deg)
+        # Straight down, a person's box centre is where they are; obliquely, their feet.
+        anchor = "centre" if self.depression_deg >= 80.0 else "bottom"
+        return geolocate.locate_pose(camera, pose, sighting.detection, self.errors, anchor)
 
 
 def _utc(unix_s: float) -> datetime:
@@ -101,6 +95,8 @@ def ingest(
                 "north_m": fix.north_m if fix else None,
                 "east_m": fix.east_m if fix else None,
                 "uncertainty_m": fix.uncertainty_m if fix else None,
+                "observations": fix.observations if fix else None,
+                "position_relative": fix.relative if fix else None,
                 "drone_alt_m": s.pose.altitude_m if s.pose else None,
                 "status": "new",
                 "created_at": now,
@@ -146,6 +142,39 @@ def ingest(
     return list(dict.fromkeys(s.sighting_id for s in sightings if s.sighting_id in changed))
 
 
+def apply_updates(session: Session, updates: Sequence[protocol.SightingUpdate]) -> list[str]:
+    """A raised sighting's newer state (position, observation count, best score). An update that
+    is older than what is stored (fewer observations: a resend) changes nothing. Returns the ids
+    that changed; unknown ids are ignored (the sighting is sent before its updates)."""
+    changed: list[str] = []
+    now = utcnow()
+    for u in updates:
+        p = u.position
+        result = session.execute(
+            update(Sighting)
+            .where(
+                Sighting.id == u.sighting_id,
+                func.coalesce(Sighting.observations, 1) < u.observations,
+            )
+            .values(
+                north_m=p.north_m,
+                east_m=p.east_m,
+                lat_deg=p.lat_deg,
+                lon_deg=p.lon_deg,
+                uncertainty_m=p.radius_m / CHI2_95_2D_SQRT,
+                position_relative=p.relative,
+                observations=u.observations,
+                score=func.max(Sighting.score, u.best_score)
+                if session.bind is not None and session.bind.dialect.name == "sqlite"
+                else func.greatest(Sighting.score, u.best_score),
+                updated_at=now,
+            )
+        )
+        if result.rowcount:  # type: ignore[attr-defined]
+            changed.append(u.sighting_id)
+    return list(dict.fromkeys(changed))
+
+
 def attach_snapshot(session: Session, sighting_id: str, jpeg: bytes) -> bool:
     """False when the sighting is unknown (its snapshot came first, or it was never sent)."""
     result = session.execute(
@@ -175,6 +204,9 @@ def to_out(row: Sighting) -> SightingOut:
             north_m=row.north_m,
             east_m=row.east_m,
             uncertainty_m=row.uncertainty_m,
+            radius_m=row.uncertainty_m * CHI2_95_2D_SQRT if row.uncertainty_m is not None else None,
+            observations=row.observations or 1,
+            relative=row.position_relative if row.position_relative is not None else row.lat_deg is None,
         )
         if located
         else None,

@@ -7,7 +7,8 @@ from pathlib import Path
 
 FLAGS = (
     "sim", "mavlink", "system_id", "gcs", "seed", "data_dir", "params_file", "signing_key_file", "tlog",
-    "sim_autopilot", "frame_hz",
+    "sim_autopilot", "frame_hz", "sim_mission", "mission_altitude_m", "mission_speed_mps", "detector",
+    "camera_fps",
 )  # fmt: skip
 
 
@@ -44,6 +45,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="in the simulator, arm and fly a demo pattern on its own (default on; off waits for commands)",
     )
     parser.add_argument("--frame-hz", type=float, help="frames streamed to the GCS per second (default 5)")
+    parser.add_argument(
+        "--sim-mission",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="in the simulator, fly a search over a field with people: camera, detector, sightings with "
+        "positions and searched area to the GCS (default on; off: the synthetic camera)",
+    )
+    parser.add_argument(
+        "--mission-altitude", dest="mission_altitude_m", type=float, help="search height, m (default 20)"
+    )
+    parser.add_argument(
+        "--mission-speed", dest="mission_speed_mps", type=float, help="search speed, m/s (default 3)"
+    )
+    parser.add_argument("--detector", help="person detector by name (default: the best registered)")
+    parser.add_argument("--camera-fps", type=float, help="simulated camera frames per second (default 4)")
     parser.add_argument("--config", type=Path, help="TOML file with an [agent] table")
 
 

@@ -9,6 +9,9 @@
 - Sightings are durable: written to the :class:`~drone_agent.link.spool.Spool` first, sent oldest
   first, resent after a reconnect (or when unacknowledged for a while), removed only on an Ack.
   Each send round carries a few backlog sightings and then a live frame, so neither starves.
+- Sighting updates (a raised sighting seen again) carry the whole current state: only the newest
+  per sighting is kept, sent once the sighting itself is acknowledged, and forgotten on its ack.
+- Coverage footprints queue (bounded) and go in batches, so a short outage costs none of them.
 - JPEG size and quality follow the measured link: frames that pile up in the socket step the
   quality ladder down, an idle link steps it back up.
 - Reconnects with capped exponential backoff; pings detect a link that is silently dead.
@@ -37,12 +40,16 @@ import numpy.typing as npt
 from drone_agent.link.spool import Spool
 from drone_agent.protocol import (
     Ack,
+    Coverage,
     Detection,
+    Footprint,
     FrameMeta,
     Hello,
+    Home,
     Pose,
     Sighting,
     SightingSnapshot,
+    SightingUpdate,
     pack_binary,
 )
 
@@ -57,6 +64,8 @@ QUALITY_LADDER = ((1.0, 0), (1.0, -20), (0.75, -25), (0.5, -30), (0.5, -45), (0.
 CONGESTED_BYTES = 128 * 1024  # queued in the socket: the link is behind
 IDLE_BYTES = 8 * 1024
 SIGHTING_COOLDOWN_S = 2.0
+FOOTPRINTS_HELD = 4096  # about 15 minutes of frames at 4-5 Hz through an outage
+FOOTPRINTS_PER_MESSAGE = 200
 
 Image = npt.NDArray[np.uint8]
 
@@ -68,6 +77,9 @@ class UplinkCounters:
     frames_dropped: int = 0
     bytes_sent: int = 0
     sightings_sent: int = 0
+    updates_sent: int = 0
+    footprints_sent: int = 0
+    footprints_dropped: int = 0
     connects: int = 0
     quality_level: int = 0
 
@@ -76,9 +88,11 @@ class UplinkCounters:
 class Captured:
     frame_id: int
     capture_time: float
-    image: Image
+    image: Image | None
     detections: tuple[Detection, ...]
     pose: Pose | None
+    jpeg: bytes | None = None  # already encoded (the vision process's frame), with its size
+    size: tuple[int, int] = (0, 0)
 
 
 def _iou(a: Detection, b: Detection) -> float:
@@ -120,6 +134,15 @@ def encode_jpeg(image: Image, quality: int, scale: float = 1.0) -> tuple[bytes, 
     return buf.tobytes(), int(out.shape[1]), int(out.shape[0])
 
 
+def decode_jpeg(jpeg: bytes) -> Image:
+    import cv2
+
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError("JPEG decoding failed")
+    return np.asarray(image, np.uint8)
+
+
 def ws_url(gcs: str) -> str:
     base = gcs.rstrip("/")
     for http, ws in (("https://", "wss://"), ("http://", "ws://")):
@@ -153,6 +176,10 @@ class Uplink:
         self._frames: deque[Captured] = deque(maxlen=frame_buffer)
         self._lock = threading.Lock()
         self._frame_ids = itertools.count(1)
+        self._updates: dict[str, SightingUpdate] = {}
+        self._updates_sent: dict[str, tuple[SightingUpdate, float]] = {}
+        self._footprints: deque[Footprint] = deque(maxlen=FOOTPRINTS_HELD)
+        self.home: Home | None = None
         self._boot = secrets.token_hex(3)
         self._sighting_seq = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -177,6 +204,43 @@ class Uplink:
             self._frames.append(Captured(frame_id, capture_time, image, detections, pose))
         self._poke()
         return frame_id
+
+    def offer_jpeg(
+        self,
+        jpeg: bytes,
+        size: tuple[int, int],
+        detections: tuple[Detection, ...],
+        pose: Pose | None,
+        capture_time: float,
+    ) -> int:
+        """Hand over a frame the camera process already encoded (``size`` = width, height in px).
+        Sightings are not derived from it: the caller reports them (:meth:`record_sighting`)."""
+        frame_id = next(self._frame_ids)
+        self.counters.frames_offered += 1
+        with self._lock:
+            if len(self._frames) == self._frames.maxlen:
+                self.counters.frames_dropped += 1
+            self._frames.append(Captured(frame_id, capture_time, None, detections, pose, jpeg, size))
+        self._poke()
+        return frame_id
+
+    def record_sighting(self, sighting: Sighting, snapshot: bytes | None) -> None:
+        """Spool a sighting (durable before this returns) and wake the sender."""
+        with contextlib.suppress(OSError):  # counted as lost by the spool, logged there
+            self.spool.add(sighting, snapshot)
+        self._poke()
+
+    def update_sighting(self, update: SightingUpdate) -> None:
+        """The newest state of a raised sighting; replaces any unsent older one."""
+        with self._lock:
+            self._updates[update.sighting_id] = update
+        self._poke()
+
+    def add_footprint(self, footprint: Footprint) -> None:
+        with self._lock:
+            if len(self._footprints) == self._footprints.maxlen:
+                self.counters.footprints_dropped += 1
+            self._footprints.append(footprint)
 
     def _record_sighting(
         self, frame_id: int, t: float, det: Detection, pose: Pose | None, image: Image
@@ -276,8 +340,14 @@ class Uplink:
                 log.warning("uplink: unexpected message from the GCS: %.80s", raw)
                 continue
             self.spool.remove(ack.sighting_ids)
-            for sid in ack.sighting_ids:
-                in_flight.pop(sid, None)
+            with self._lock:
+                for sid in ack.sighting_ids:
+                    in_flight.pop(sid, None)
+                    sent = self._updates_sent.get(sid)
+                    # Only the update that was sent is done; a newer one still has to go.
+                    if sent is not None and self._updates.get(sid) is sent[0]:
+                        del self._updates[sid]
+                        del self._updates_sent[sid]
 
     async def _send_loop(self, ws: Any, in_flight: dict[str, float], reader: asyncio.Task[None]) -> None:
         assert self._wake is not None
@@ -303,6 +373,8 @@ class Uplink:
                 in_flight[sid] = now
                 self.counters.sightings_sent += 1
                 sent += 1
+            await self._send_updates(ws, now)
+            await self._send_coverage(ws)
             buffered = _buffered(ws)
             if now >= next_frame and buffered < CONGESTED_BYTES:
                 frame = self._take_frame()
@@ -317,6 +389,42 @@ class Uplink:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), timeout)
 
+    async def _send_updates(self, ws: Any, now: float) -> None:
+        pending = set(self.spool.pending())
+        with self._lock:
+            due = [
+                u
+                for sid, u in self._updates.items()
+                if sid not in pending  # the sighting itself first: the GCS must know it
+                and not (
+                    sid in self._updates_sent
+                    and self._updates_sent[sid][0] is u
+                    and now - self._updates_sent[sid][1] < RESEND_AFTER_S
+                )
+            ]
+            for u in due:
+                self._updates_sent[u.sighting_id] = (u, now)
+        for u in due:
+            await ws.send(u.model_dump_json())
+            self.counters.updates_sent += 1
+
+    async def _send_coverage(self, ws: Any) -> None:
+        with self._lock:
+            batch = [
+                self._footprints.popleft() for _ in range(min(FOOTPRINTS_PER_MESSAGE, len(self._footprints)))
+            ]
+        if not batch:
+            return
+        try:
+            await ws.send(
+                Coverage(drone_id=self.drone_id, home=self.home, footprints=batch).model_dump_json()
+            )
+        except BaseException:
+            with self._lock:  # not sent: back to the front, in order
+                self._footprints.extendleft(reversed(batch))
+            raise
+        self.counters.footprints_sent += len(batch)
+
     def _take_frame(self) -> Captured | None:
         with self._lock:
             if not self._frames:
@@ -328,11 +436,20 @@ class Uplink:
 
     async def _send_frame(self, ws: Any, frame: Captured) -> None:
         scale, dq = QUALITY_LADDER[self.counters.quality_level]
-        w = frame.image.shape[1]
-        scale = min(scale, self.max_width / w)
-        jpeg, width, height = await asyncio.to_thread(
-            encode_jpeg, frame.image, max(10, self.jpeg_quality + dq), scale
-        )
+        image = frame.image
+        if image is None and frame.jpeg is not None:
+            w = frame.size[0]
+            scale = min(scale, self.max_width / w)
+            if scale >= 1.0 and dq == 0:  # the camera's own JPEG is good enough for this link
+                jpeg, width, height = frame.jpeg, frame.size[0], frame.size[1]
+            else:
+                image = await asyncio.to_thread(decode_jpeg, frame.jpeg)
+        if image is not None:
+            w = image.shape[1]
+            scale = min(scale, self.max_width / w)
+            jpeg, width, height = await asyncio.to_thread(
+                encode_jpeg, image, max(10, self.jpeg_quality + dq), scale
+            )
         sx = width / w
         meta = FrameMeta(
             drone_id=self.drone_id,

@@ -12,17 +12,6 @@ import logging
 import sys
 
 
-def best_detector() -> str:
-    """The best registered person detector: an aerial fine-tuned model when one is registered and
-    installed, else the stock SSDLite."""
-    from drone_agent.vision.detectors import REGISTRY
-
-    for name in ("ssdlite-aerial", "ssdlite"):
-        if name in REGISTRY:
-            return name
-    return next(iter(REGISTRY))
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector", default=None, help="detector name (default: the best registered)")
     parser.add_argument("--threshold", type=float, default=0.3, help="detector score threshold")
@@ -40,11 +29,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(message)s")
     from drone_agent.geo.cluster import ClusterConfig
+    from drone_agent.mission.detection import create_detector, default_detector
     from drone_agent.mission.planner import SearchArea
     from drone_agent.mission.run import MissionConfig, run_mission, score, world_for
     from drone_agent.sim.world import make_world
-    from drone_agent.vision.detectors import create
-    from drone_agent.vision.tiling import TiledDetector
 
     n, e = args.area
     cfg = MissionConfig(
@@ -56,10 +44,9 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     world = make_world(world_for(cfg, args.people, args.seed))
-    name = args.detector or best_detector()
-    det = create(name, threshold=args.threshold)
-    if args.tile:
-        det = TiledDetector(det, tile=args.tile, overlap=args.tile // 3)
+    det, _ = create_detector(
+        default_detector(args.detector, args.threshold, args.tile), args.detector is not None
+    )
     result = run_mission(world, det, cfg)
     out = score(world, result, cfg)
     out["detector"] = det.name

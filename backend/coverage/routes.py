@@ -1,0 +1,57 @@
+"""Searched area (``/api/coverage``) and the area to search (``/api/search-area``)."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response
+
+from backend.auth.deps import CurrentOperator, ReviewerDep
+from backend.coverage.schemas import CoverageFormat, CoverageSummary, SearchAreaIn, SearchAreaOut
+from backend.deps import StationDep
+from backend.errors import NotFoundError
+
+router = APIRouter(tags=["coverage"])
+
+MEDIA = {"geojson": "application/geo+json", "kml": "application/vnd.google-earth.kml+xml"}
+
+
+@router.get(
+    "/api/coverage",
+    response_model=CoverageSummary,
+    responses={200: {"content": {"application/json": {}, **{m: {} for m in MEDIA.values()}}}},
+)
+def coverage(
+    station: StationDep,
+    _who: CurrentOperator,
+    format: CoverageFormat = "json",
+    drone: Annotated[int | None, Query(ge=1, le=255)] = None,
+    flight: int | None = None,
+) -> CoverageSummary | Response:
+    """``json``: frames, searched m² and the share of the search area, per drone and flight and in
+    all; ``geojson`` / ``kml``: the searched ground as polygons (GeoJSON in local metres of the launch
+    point, and saying so, for a drone without GPS; KML only for drones with GPS)."""
+    service = station.coverage
+    if format == "json":
+        return service.summary(drone, flight)
+    body = json.dumps(service.geojson(drone, flight)) if format == "geojson" else service.kml(drone, flight)
+    return Response(
+        body,
+        media_type=MEDIA[format],
+        headers={"Content-Disposition": f'attachment; filename="searched-area.{format}"'},
+    )
+
+
+@router.get("/api/search-area", response_model=SearchAreaOut)
+def get_search_area(station: StationDep, _who: CurrentOperator) -> SearchAreaOut:
+    area = station.coverage.area()
+    if area is None:
+        raise NotFoundError("no search area has been set")
+    return area
+
+
+@router.put("/api/search-area", response_model=SearchAreaOut)
+def put_search_area(body: SearchAreaIn, station: StationDep, who: ReviewerDep) -> SearchAreaOut:
+    """Set the area to search; the live ``coverage`` message then reports the share searched."""
+    return station.coverage.set_area(body, who.username)
