@@ -47,6 +47,15 @@ class GcsSettings(LayeredSettings):
     map_port: int = Field(
         8080, ge=0, le=65535, description="port of the detection map; taken: the next free one; 0: any"
     )
+    redis_url: str | None = Field(
+        None, description="Redis for live events shared by several instances (redis://HOST:6379/0)"
+    )
+    instance_id: str | None = Field(
+        None,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_.-]+$",
+        description="name of this instance in shared live events (default: random)",
+    )
 
     @field_validator("mavlink")
     @classmethod

@@ -10,8 +10,9 @@ import asyncio
 import contextlib
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Engine
+from sqlalchemy import Engine, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
@@ -27,6 +28,9 @@ from backend.params.bridge import ParamBridge
 from backend.settings import GcsSettings
 from backend.sightings.service import DEFAULT_FRAME_SIZE, Geolocator
 
+if TYPE_CHECKING:
+    from backend.live.redis_bridge import RedisBridge
+
 log = logging.getLogger(__name__)
 
 
@@ -40,6 +44,8 @@ class StreamCounters:
 
 
 LINK_CHECK_INTERVAL_S = 0.25
+HEALTH_INTERVAL_S = 1.0
+HEALTH_TIMEOUT_S = 5.0
 PRUNE_INTERVAL_S = 3600.0
 
 
@@ -75,6 +81,24 @@ class GroundStation:
         self.coverage = CoverageService(self.sessions, self.hub)
         self.map = MapService(settings, self.hub, self.sessions)
         self._tasks: list[asyncio.Task[None]] = []
+        # Several instances behind one address: live events shared through Redis (off without a URL).
+        self.redis: RedisBridge | None = None
+        if settings.redis_url:
+            from backend.live.redis_bridge import RedisBridge
+
+            self.redis = RedisBridge(settings.redis_url, self.hub, settings.instance_id)
+        self.database_ok = True
+
+    def health(self) -> dict[str, Any]:
+        """What ``/api/health`` and the ``status`` live message report; ``degraded`` if anything is down."""
+        redis = self.redis.state if self.redis is not None else "off"
+        ok = self.database_ok and redis in ("off", "ok")
+        return {
+            "status": "ok" if ok else "degraded",
+            "database": "ok" if self.database_ok else "unreachable",
+            "redis": redis,
+            "instance": self.redis.instance_id if self.redis is not None else None,
+        }
 
     def _on_mavlink(self, msg: object) -> None:
         self.ingest.handle(msg)
@@ -98,6 +122,9 @@ class GroundStation:
         self.listener.start()
         self._tasks.append(asyncio.create_task(self._watch_links(), name="link-watch"))
         self._tasks.append(asyncio.create_task(self._prune(), name="telemetry-retention"))
+        if self.redis is not None:
+            await self.redis.start()
+        self._tasks.append(asyncio.create_task(self._watch_health(), name="health-watch"))
         log.info("listening for MAVLink on %s", self.settings.mavlink)
         await self.map.start()  # never raises: without the map the station still runs
 
@@ -107,6 +134,8 @@ class GroundStation:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
         self._tasks.clear()
+        if self.redis is not None:
+            await self.redis.stop()
         await self.map.stop()
         self.listener.stop()
         try:
@@ -124,6 +153,35 @@ class GroundStation:
             except Exception:
                 log.exception("link check failed")
             await asyncio.sleep(LINK_CHECK_INTERVAL_S)
+
+    def _ping_database(self) -> None:
+        with self.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+
+    async def _watch_health(self) -> None:
+        """Tell this instance's browsers when the database or Redis goes away and comes back."""
+        reported = self.health()
+        probe: asyncio.Future[None] | None = None
+        while True:
+            await asyncio.sleep(HEALTH_INTERVAL_S)
+            if probe is None or probe.done():
+                probe = asyncio.ensure_future(asyncio.to_thread(self._ping_database))
+            try:
+                # Shielded: a probe stuck on a dead host keeps its thread; the next waits for it.
+                await asyncio.wait_for(asyncio.shield(probe), HEALTH_TIMEOUT_S)
+                ok = True
+            except Exception:
+                ok = False
+            if ok != self.database_ok:
+                if ok:
+                    log.info("database reachable again")
+                else:
+                    log.warning("database unreachable: ingest pauses and retries")
+            self.database_ok = ok
+            health = self.health()
+            if health != reported:
+                self.hub.publish_json({"type": "status", "data": health}, coalesce_key="status", relay=False)
+                reported = health
 
     async def _prune(self) -> None:
         while True:

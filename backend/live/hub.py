@@ -60,6 +60,26 @@ class Outbox:
             self._ready.clear()
             await self._ready.wait()
 
+    async def get_with_key(self) -> tuple[Message, str | None]:
+        """Like :meth:`get`, with the coalescing key (None: durable); for relays to other instances."""
+        while True:
+            if self.overflowed:
+                raise ClientTooSlowError
+            if self._durable:
+                return self._durable.popleft(), None
+            if self._coalesced:
+                key, message = self._coalesced.popitem(last=False)
+                return message, key
+            self._ready.clear()
+            await self._ready.wait()
+
+    def reset(self) -> int:
+        """Forget the durable backlog after an overflow; returns how many messages were dropped."""
+        dropped = len(self._durable)
+        self._durable.clear()
+        self.overflowed = False
+        return dropped
+
     def __len__(self) -> int:
         return len(self._durable) + len(self._coalesced)
 
@@ -69,6 +89,8 @@ class LiveHub:
 
     def __init__(self) -> None:
         self._clients: set[Outbox] = set()
+        # Consumers of this instance's own messages only (the Redis bridge), not of relayed ones.
+        self._relays: set[Outbox] = set()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._lock = threading.Lock()
 
@@ -81,20 +103,32 @@ class LiveHub:
             self._clients.add(outbox)
         return outbox
 
+    def connect_relay(self, max_durable: int) -> Outbox:
+        outbox = Outbox(max_durable=max_durable)
+        with self._lock:
+            self._relays.add(outbox)
+        return outbox
+
     def disconnect(self, outbox: Outbox) -> None:
         with self._lock:
             self._clients.discard(outbox)
+            self._relays.discard(outbox)
 
     @property
     def client_count(self) -> int:
         return len(self._clients)
 
-    def publish_json(self, message: dict[str, Any], coalesce_key: str | None = None) -> None:
+    def publish_json(
+        self, message: dict[str, Any], coalesce_key: str | None = None, relay: bool = True
+    ) -> None:
         """Encode once here rather than once per client."""
-        self.publish(json.dumps(message, separators=(",", ":"), default=str), coalesce_key)
+        self.publish(json.dumps(message, separators=(",", ":"), default=str), coalesce_key, relay)
 
-    def publish(self, message: Message, coalesce_key: str | None = None) -> None:
-        """Thread-safe. Hands the message to the event loop; never blocks the caller."""
+    def publish(self, message: Message, coalesce_key: str | None = None, relay: bool = True) -> None:
+        """Thread-safe. Hands the message to the event loop; never blocks the caller.
+
+        ``relay=False``: for this instance's browsers only (its own health, say), not the others'.
+        """
         loop = self._loop
         if loop is None or loop.is_closed():
             return
@@ -103,12 +137,18 @@ class LiveHub:
         except RuntimeError:
             running = None
         if running is loop:
-            self._deliver(message, coalesce_key)
+            self._deliver(message, coalesce_key, relay)
         else:
-            loop.call_soon_threadsafe(self._deliver, message, coalesce_key)
+            loop.call_soon_threadsafe(self._deliver, message, coalesce_key, relay)
 
-    def _deliver(self, message: Message, coalesce_key: str | None) -> None:
+    def deliver_remote(self, message: Message, coalesce_key: str | None) -> None:
+        """On the event loop: a message another instance published, for this instance's browsers."""
+        self._deliver(message, coalesce_key, relay=False)
+
+    def _deliver(self, message: Message, coalesce_key: str | None, relay: bool = True) -> None:
         with self._lock:
             clients = list(self._clients)
+            if relay:
+                clients += self._relays
         for outbox in clients:
             outbox.put(message, coalesce_key)

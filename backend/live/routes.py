@@ -5,8 +5,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from typing import Any
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import JSONResponse
 
 from backend.auth.deps import identify, origin_allowed
 from backend.live.hub import ClientTooSlowError, Message
@@ -17,6 +19,17 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 SEND_TIMEOUT_S = 5.0
+
+
+@router.get("/api/health", tags=["live"], responses={503: {"description": "degraded"}})
+def health(request: Request) -> JSONResponse:
+    """For load balancers and the page: 200 while the database (and Redis, if used) answer, else 503.
+
+    No login needed; it tells only which parts are up.
+    """
+    station: GroundStation = request.app.state.station
+    state: dict[str, Any] = station.health()
+    return JSONResponse(state, status_code=200 if state["status"] == "ok" else 503)
 
 
 @router.websocket("/ws/live")
@@ -37,6 +50,7 @@ async def live(websocket: WebSocket) -> None:
         await websocket.send_json(
             {"type": "snapshot", "data": {"drones": [d.model_dump() for d in station.registry.all_live()]}}
         )
+        await websocket.send_json({"type": "status", "data": station.health()})
         receiver = asyncio.create_task(_drain_incoming(websocket))
         try:
             while not receiver.done():
