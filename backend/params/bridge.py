@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from backend.ingest.mavlink_listener import MavlinkListener, mavlink
+from drone_agent.link.param_wire import INT_TYPES, decode_param, encode_param
 
 # How long to wait, after a refusal, for the STATUSTEXT that says why.
 REASON_GRACE_S = 0.5
@@ -77,6 +78,25 @@ class _DroneParams:
     values: dict[str, ParamValue] = field(default_factory=dict)
     count: int | None = None
     statustexts: deque[tuple[float, int, str]] = field(default_factory=lambda: deque(maxlen=32))
+    # MAVLink 2 splits long STATUSTEXTs into chunks sharing an id: text id -> chunks so far.
+    chunks: dict[int, list[str]] = field(default_factory=dict)
+
+    def add_statustext(self, now: float, severity: int, text_id: int, chunk_seq: int, text: str) -> str:
+        """Record one STATUSTEXT (or chunk); returns the whole text so far."""
+        if text_id == 0:
+            self.statustexts.append((now, severity, text))
+            return text
+        parts = self.chunks.setdefault(text_id, [])
+        if chunk_seq == 0:
+            parts.clear()
+        parts.append(text)
+        whole = "".join(parts)
+        if self.statustexts and parts[1:] and self.statustexts[-1][2] == "".join(parts[:-1]):
+            self.statustexts.pop()  # replace the shorter version of the same text
+        self.statustexts.append((now, severity, whole))
+        if len(self.chunks) > 16:
+            self.chunks.pop(next(iter(self.chunks)))
+        return whole
 
 
 def _float32(value: float) -> float:
@@ -115,7 +135,8 @@ class ParamBridge:
         with self._lock:
             if kind == "PARAM_VALUE":
                 name = _param_name(msg.param_id)
-                value = ParamValue(name, float(msg.param_value), int(msg.param_type), int(msg.param_index))
+                number = decode_param(float(msg.param_value), int(msg.param_type))
+                value = ParamValue(name, number, int(msg.param_type), int(msg.param_index))
                 drone = self._drone(drone_id)
                 drone.values[name] = value
                 drone.count = int(msg.param_count)
@@ -123,8 +144,13 @@ class ParamBridge:
             elif kind == "PARAM_ERROR":
                 event = ("error", _param_name(msg.param_id), int(msg.error))
             elif kind == "STATUSTEXT":
-                text = str(msg.text).rstrip("\x00").strip()
-                self._drone(drone_id).statustexts.append((time.monotonic(), int(msg.severity), text))
+                raw = str(msg.text).split("\x00", 1)[0]
+                text_id, chunk_seq = int(getattr(msg, "id", 0)), int(getattr(msg, "chunk_seq", 0))
+                text = (
+                    self._drone(drone_id)
+                    .add_statustext(time.monotonic(), int(msg.severity), text_id, chunk_seq, raw)
+                    .strip()
+                )
                 event = ("statustext", text)
             elif kind == "COMMAND_ACK":
                 event = ("ack", int(msg.command), int(msg.result))
@@ -165,7 +191,8 @@ class ParamBridge:
         param_type = mavlink.MAV_PARAM_TYPE_REAL32 if before is None else before.type
         since = time.monotonic()
         for _ in range(1 + self.retries):
-            msg = self._mav().param_set_encode(drone_id, 1, name.encode(), value, param_type)
+            wire, wire_type = encode_param(value, is_int=param_type in INT_TYPES)
+            msg = self._mav().param_set_encode(drone_id, 1, name.encode(), wire, wire_type)
             self.listener.send_to(drone_id, msg)
             answer = await self._wait(drone_id, _answer_to(name), self.timeout_s)
             if answer is None:
@@ -177,7 +204,7 @@ class ParamBridge:
                 if answer[0] == "error"
                 else f"the drone kept {answer[1].value:g}"
             )
-            reason = await self._reason(drone_id, since, fallback)
+            reason = await self._reason(drone_id, since, fallback, mentions=name)
             with self._lock:
                 now = self._drone(drone_id).values.get(name)
             return SetResult("refused", old, None if now is None else now.value, reason)
@@ -199,17 +226,22 @@ class ParamBridge:
             return CommandResult("refused", result, reason)
         return CommandResult("timeout", None, None)
 
-    async def _reason(self, drone_id: int, since: float, fallback: str) -> str:
-        """The STATUSTEXT that explains a refusal: one already received, or one that follows soon."""
-        found = self._statustext_since(drone_id, since)
+    async def _reason(self, drone_id: int, since: float, fallback: str, mentions: str | None = None) -> str:
+        """The STATUSTEXT that explains a refusal: one already received, or one that follows soon.
+
+        Flight events share the STATUSTEXT stream, so a text naming the parameter wins over the latest.
+        """
+        found = self._statustext_since(drone_id, since, mentions)
         if found is None:
             await self._wait(drone_id, lambda e: e[0] == "statustext", REASON_GRACE_S)
-            found = self._statustext_since(drone_id, since)
+            found = self._statustext_since(drone_id, since, mentions)
         return found or fallback
 
-    def _statustext_since(self, drone_id: int, since: float) -> str | None:
+    def _statustext_since(self, drone_id: int, since: float, mentions: str | None) -> str | None:
         with self._lock:
             texts = [t for (at, _sev, t) in self._drone(drone_id).statustexts if at >= since - 0.05]
+        if mentions is not None:
+            texts = [t for t in texts if mentions in t] or texts
         return texts[-1] if texts else None
 
     async def _wait(

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import IO, Any, Protocol
 
 from drone_agent.errors import StartupError
+from drone_agent.link.param_wire import encode_param
 
 # Speak MAVLink 2 before pymavlink picks its dialect.
 os.environ.setdefault("MAVLINK20", "1")
@@ -74,33 +75,6 @@ class Stream:
     interval_s: float
     send: Callable[[], None]
     next_due: float = 0.0
-
-
-def encode_param(value: float, is_int: bool) -> tuple[float, int]:
-    """PARAM_VALUE's float and type. Integers are sent bytewise (the int32's bits in the float), as
-    MAVSDK and QGroundControl read them from an autopilot that says PARAM_ENCODE_BYTEWISE."""
-    if is_int:
-        (as_float,) = struct.unpack("<f", struct.pack("<i", int(value)))
-        return float(as_float), int(mavlink2.MAV_PARAM_TYPE_INT32)
-    return float(value), int(mavlink2.MAV_PARAM_TYPE_REAL32)
-
-
-_INT_TYPES = {
-    mavlink2.MAV_PARAM_TYPE_UINT8,
-    mavlink2.MAV_PARAM_TYPE_INT8,
-    mavlink2.MAV_PARAM_TYPE_UINT16,
-    mavlink2.MAV_PARAM_TYPE_INT16,
-    mavlink2.MAV_PARAM_TYPE_UINT32,
-    mavlink2.MAV_PARAM_TYPE_INT32,
-}
-
-
-def decode_param(value: float, param_type: int) -> float:
-    """The number a PARAM_SET carries: bytewise for integer types, the float itself otherwise."""
-    if param_type in _INT_TYPES:
-        (as_int,) = struct.unpack("<i", struct.pack("<f", value))
-        return float(as_int)
-    return float(value)
 
 
 def param_id_text(raw: str | bytes) -> str:

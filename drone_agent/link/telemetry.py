@@ -23,6 +23,7 @@ from drone_agent.control.loop import FlightEvent, FlightMode, Severity, VehicleS
 from drone_agent.link import mavlink as ml
 from drone_agent.link.commands import CommandHandler, CommandLong, FlightCommands
 from drone_agent.link.mavlink import GlobalFix, MavlinkEndpoint, SensorBits, Stream, mavlink2
+from drone_agent.link.param_wire import decode_param
 from drone_agent.link.params import BY_ID, INDEX, PARAMETERS, ParamDef, ParamStore, ParamType
 
 log = logging.getLogger(__name__)
@@ -238,7 +239,7 @@ class LinkStage:
             self.endpoint.send_param_error(source, param_id, -1, mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             self.send_text(mavlink2.MAV_SEVERITY_WARNING, f"param refused: unknown {param_id}")
             return
-        value = ml.decode_param(msg.param_value, msg.param_type)
+        value = decode_param(msg.param_value, msg.param_type)
         reason = self.params.set(param_id, value)
         if reason is not None:
             # The echo carries the unchanged value, so any client sees the set did not take.

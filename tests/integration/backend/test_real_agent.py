@@ -34,7 +34,14 @@ def test_gains_bridge_and_frame_stream_with_the_simulated_agent(gcs: Gcs, proces
     assert abs(ok.json()["value"] - new) < 1e-4
     refused = httpx.put(f"{gcs.url}/api/drones/1/params/RLL_RATE_P", json={"value": 1e6}, timeout=10)
     assert refused.status_code == 422, refused.text
-    assert refused.json()["message"]
+    # The agent's whole reason, reassembled from its STATUSTEXT chunks, names the parameter.
+    assert refused.json()["message"].endswith("RLL_RATE_P: 1e+06 outside [0, 1]"), refused.json()
+    # Integer parameters travel bytewise; a float cast would turn 15 into garbage the agent refuses.
+    mask = httpx.put(f"{gcs.url}/api/drones/1/params/GCS_PID_MASK", json={"value": 15}, timeout=10)
+    assert mask.status_code == 200, mask.text
+    assert mask.json()["value"] == 15
+    listed = {p["name"]: p["value"] for p in httpx.get(f"{gcs.url}/api/drones/1/params", timeout=10).json()}
+    assert listed["GCS_PID_MASK"] == 15 and listed["UPL_JPEG_Q"] == params["UPL_JPEG_Q"]
 
     with connect(gcs.url.replace("http", "ws") + "/ws/live", open_timeout=5) as ws:
         until = time.monotonic() + 30

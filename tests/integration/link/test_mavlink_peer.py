@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from drone_agent.link.mavlink import connect_peer, decode_param, encode_param, mavlink2, read_tlog
+from drone_agent.link.mavlink import connect_peer, mavlink2, read_tlog
+from drone_agent.link.param_wire import decode_param, encode_param
 from tests.conftest import ProcessGroup
 from tests.integration.link.conftest import AgentLink, start_agent
 

@@ -11,7 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drone_agent.control.loop import GAIN_FIELDS, FlightConfig, FlightLoop
-from drone_agent.link.mavlink import decode_param, encode_param, text_chunks
+from drone_agent.link.mavlink import text_chunks
+from drone_agent.link.param_wire import decode_param, encode_param
 from drone_agent.link.params import BY_ID, MAX_ID_LEN, PARAMETERS, ParamStore, schema
 from drone_agent.sim.hardware import SimHardware
 
