@@ -19,7 +19,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
-from sqlalchemy import insert
+from sqlalchemy import insert, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.db import transaction
@@ -27,7 +27,7 @@ from backend.drones import service as drones_service
 from backend.drones.schemas import DroneLive
 from backend.flights import service
 from backend.flights.schemas import EventOut, FlightOut
-from backend.models import TelemetrySample
+from backend.models import Drone, TelemetrySample
 from backend.models.base import utcnow
 
 log = logging.getLogger(__name__)
@@ -161,7 +161,13 @@ class FlightRecorder:
                     current.tlog.flush()
         if rows:
             with transaction(self.sessions) as session:
-                session.execute(insert(TelemetrySample), rows)
+                # Telemetry from a system id never heard in a heartbeat has no drone row: dropping it
+                # here keeps one such packet from failing (and losing) every drone's batch.
+                ids = {row["drone_id"] for row in rows}
+                known = set(session.scalars(select(Drone.id).where(Drone.id.in_(ids))))
+                rows = [row for row in rows if row["drone_id"] in known]
+                if rows:
+                    session.execute(insert(TelemetrySample), rows)
 
     def close_all(self, reason: str = "shutdown") -> None:
         with self._lock:
