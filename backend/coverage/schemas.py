@@ -17,7 +17,7 @@ class SearchAreaIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    name: str = Field("", max_length=128)
+    name: str = Field(default="", max_length=128)
     frame: AreaFrame = "wgs84"
     polygon: list[tuple[float, float]] = Field(min_length=3, max_length=1000)
 

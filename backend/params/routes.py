@@ -25,13 +25,15 @@ from backend.params.schemas import (
     StepTest,
 )
 from backend.station import GroundStation
+from drone_agent.link.commands import CMD_STEP_TEST, STEP_AXES
 
 router = APIRouter(prefix="/api/drones/{drone_id}", tags=["gains and commands"])
 
-# The agent's step test: COMMAND_LONG MAV_CMD_USER_1 with param1 = axis (0 roll, 1 pitch, 2 yaw),
-# param2 = step size in degrees, param3 = duration in seconds.
-MAV_CMD_STEP_TEST = mavlink.MAV_CMD_USER_1
-AXES = {"roll": 0, "pitch": 1, "yaw": 2}
+# The agent's step test (drone_agent.link.commands): COMMAND_LONG MAV_CMD_USER_1 with param1 = axis
+# (0 roll, 1 pitch, 2 yaw, 3 alt) and param2 = size (deg, deg, deg/s, m); the agent's table of
+# axes is the one used here.
+MAV_CMD_STEP_TEST = CMD_STEP_TEST
+AXES = {name: i for i, name in enumerate(STEP_AXES)}
 
 ParamName = Annotated[str, Path(pattern=PARAM_NAME_PATTERN, description="MAVLink param id, e.g. RLL_RATE_P")]
 
@@ -132,6 +134,6 @@ async def disarm(drone_id: int, station: StationDep, who: EngineerDep) -> Comman
 
 @router.post("/commands/step-test", response_model=CommandOut)
 async def step_test(drone_id: int, body: StepTest, station: StationDep, who: EngineerDep) -> CommandOut:
-    params = (float(AXES[body.axis]), body.size_deg, body.duration_s)
+    params = (float(AXES[body.axis]), body.value)
     await _command(station, drone_id, "step test", MAV_CMD_STEP_TEST, params, who.username)
     return CommandOut(command="step-test", result="accepted")

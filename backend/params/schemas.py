@@ -3,7 +3,12 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from drone_agent.control.loop import FlightConfig
+from drone_agent.link.commands import STEP_LIMITS, STEP_UNITS
+
+STEP_DURATION_S = FlightConfig().step_duration_s
 
 PARAM_NAME_PATTERN = r"^[A-Za-z0-9_]{1,16}$"
 
@@ -37,11 +42,45 @@ class ParamChangeOut(BaseModel):
 
 
 class StepTest(BaseModel):
+    """The agent's bench step test. ``size`` is in the axis's unit: deg (roll, pitch), deg/s (yaw),
+    m (alt), within the agent's limits (20 deg, 20 deg, 90 deg/s, 1 m), either sign. ``size_deg`` is
+    the older name, for the angular axes. The agent holds a step for its own fixed duration; a
+    ``duration_s`` other than that is refused rather than silently ignored."""
+
     model_config = ConfigDict(extra="forbid")
 
-    axis: Literal["roll", "pitch", "yaw"] = "roll"
-    size_deg: float = Field(10.0, gt=0, le=45, description="size of the attitude step")
-    duration_s: float = Field(2.0, gt=0, le=10, description="how long the step is held")
+    axis: Literal["roll", "pitch", "yaw", "alt"] = "roll"
+    size: float | None = Field(default=None, allow_inf_nan=False, description="step size, in the axis's unit")
+    size_deg: float | None = Field(default=None, allow_inf_nan=False, description="deprecated: use size")
+    duration_s: float | None = Field(
+        default=None, description=f"must be {STEP_DURATION_S:g} s (the agent's step duration) when given"
+    )
+
+    @model_validator(mode="after")
+    def _within_limits(self) -> StepTest:
+        if self.size is not None and self.size_deg is not None:
+            raise ValueError("give size or size_deg, not both")
+        if self.size_deg is not None and self.axis == "alt":
+            raise ValueError("an altitude step is in metres: use size")
+        limit = STEP_LIMITS[self.axis]
+        if not 0.0 < abs(self.value) <= limit:
+            raise ValueError(
+                f"{self.axis} step size must be non-zero and within ±{limit:g} {STEP_UNITS[self.axis]}"
+            )
+        if self.duration_s is not None and abs(self.duration_s - STEP_DURATION_S) > 1e-9:
+            raise ValueError(
+                f"the agent holds a step for {STEP_DURATION_S:g} s; duration_s cannot change that"
+            )
+        return self
+
+    @property
+    def value(self) -> float:
+        """The size in the axis's unit (default 10 deg, 30 deg/s, 0.5 m)."""
+        if self.size is not None:
+            return self.size
+        if self.size_deg is not None:
+            return self.size_deg
+        return {"roll": 10.0, "pitch": 10.0, "yaw": 30.0, "alt": 0.5}[self.axis]
 
 
 class CommandOut(BaseModel):

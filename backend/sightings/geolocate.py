@@ -27,6 +27,8 @@ from drone_agent.geo.geolocate import (
 )
 
 EARTH_RADIUS_M = 6_371_008.8
+# Rays flatter than this (down component of the unit ray) meet the ground too far off to matter.
+MIN_DOWN_COMPONENT = 0.1
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,7 @@ def locate_pose(
         pose.roll_rad, pose.pitch_rad, pose.yaw_rad, pose.altitude_m, pose.north_m or 0.0, pose.east_m or 0.0
     )
     u, v = box_ground_pixel(detection.x1, detection.y1, detection.x2, detection.y2, anchor)
-    est = geolocate(camera, capture, u, v, errors)
+    est = geolocate(camera, capture, u, v, errors, max_range_m=pose.altitude_m / MIN_DOWN_COMPONENT)
     if est is None:
         return None
     fix = GroundFix(est.north_m, est.east_m, est.sigma_m)

@@ -30,9 +30,9 @@ class EstimatedPosition(BaseModel):
     north_m: float | None = Field(description="metres north of the drone's launch point")
     east_m: float | None
     uncertainty_m: float | None
-    radius_m: float | None = Field(None, description="radius of the 95 % confidence circle, m")
+    radius_m: float | None = Field(default=None, description="radius of the 95 % confidence circle, m")
     observations: int = 1
-    relative: bool = Field(True, description="True: only north/east of the launch point are known")
+    relative: bool = Field(default=True, description="True: only north/east of the launch point are known")
 
 
 class SightingOut(BaseModel):

@@ -95,6 +95,8 @@ class GcsStub:
                     if message.type == "hello":
                         self.received.hellos += 1
                         continue
+                    if message.type == "coverage":
+                        continue
                     self.received.sightings[message.sighting_id] += 1
                 await ws.send(Ack(sighting_ids=[message.sighting_id]).model_dump_json())
 

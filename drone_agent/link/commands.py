@@ -34,7 +34,9 @@ CMD_GET_HOME_POSITION = mavlink2.MAV_CMD_GET_HOME_POSITION
 
 STEP_AXES = ("roll", "pitch", "yaw", "alt")
 # Largest step per axis, in the command's units (deg, deg/s, m), and the conversion to the loop's.
+# The ground station validates against the same table before it sends.
 STEP_LIMITS = {"roll": 20.0, "pitch": 20.0, "yaw": 90.0, "alt": 1.0}
+STEP_UNITS = {"roll": "deg", "pitch": "deg", "yaw": "deg/s", "alt": "m"}
 STEP_TO_SI = {"roll": math.radians(1.0), "pitch": math.radians(1.0), "yaw": math.radians(1.0), "alt": 1.0}
 
 ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED

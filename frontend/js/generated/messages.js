@@ -4,7 +4,7 @@ export const PROTOCOL_VERSION = 1;
 export const FRAME_HEADER_LENGTH_BYTES = 4;
 export const MAX_HEADER_BYTES = 65536;
 export const REVIEW_STATUSES = ["new", "confirmed", "dismissed", "found"];
-export const STEP_AXES = ["roll", "pitch", "yaw"];
+export const STEP_AXES = ["roll", "pitch", "yaw", "alt"];
 export const LIVE_MESSAGES = {
   "snapshot": "{drones: DroneLive[]}",
   "drone": "DroneLive",
@@ -1842,32 +1842,57 @@ export const SCHEMAS = {
   },
   "StepTest": {
     "additionalProperties": false,
+    "description": "The agent's bench step test. ``size`` is in the axis's unit: deg (roll, pitch), deg/s (yaw),\nm (alt), within the agent's limits (20 deg, 20 deg, 90 deg/s, 1 m), either sign. ``size_deg`` is\nthe older name, for the angular axes. The agent holds a step for its own fixed duration; a\n``duration_s`` other than that is refused rather than silently ignored.",
     "properties": {
       "axis": {
         "default": "roll",
         "enum": [
           "roll",
           "pitch",
-          "yaw"
+          "yaw",
+          "alt"
         ],
         "title": "Axis",
         "type": "string"
       },
       "duration_s": {
-        "default": 2.0,
-        "description": "how long the step is held",
-        "exclusiveMinimum": 0,
-        "maximum": 10,
-        "title": "Duration S",
-        "type": "number"
+        "anyOf": [
+          {
+            "type": "number"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "default": null,
+        "description": "must be 2 s (the agent's step duration) when given",
+        "title": "Duration S"
+      },
+      "size": {
+        "anyOf": [
+          {
+            "type": "number"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "default": null,
+        "description": "step size, in the axis's unit",
+        "title": "Size"
       },
       "size_deg": {
-        "default": 10.0,
-        "description": "size of the attitude step",
-        "exclusiveMinimum": 0,
-        "maximum": 45,
-        "title": "Size Deg",
-        "type": "number"
+        "anyOf": [
+          {
+            "type": "number"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "default": null,
+        "description": "deprecated: use size",
+        "title": "Size Deg"
       }
     },
     "title": "StepTest",

@@ -1,0 +1,60 @@
+"""The step test end to end: the ground station's command route and the real agent agree on
+MAV_CMD_USER_1's parameters (axis 0..3 incl. altitude, size in the axis's unit)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import httpx
+import pytest
+from websockets.sync.client import connect
+
+from tests.conftest import Gcs, ProcessGroup
+
+pytestmark = pytest.mark.e2e
+
+
+@pytest.mark.timeout(120)
+def test_step_test_route_runs_the_agents_step(gcs: Gcs, processes: ProcessGroup) -> None:
+    # The demo pattern (no mission): the simulated vehicle arms and hovers by itself.
+    agent = processes.start(
+        "agent", "agent", "--sim", "--no-sim-mission",
+        "--mavlink", f"udpout:127.0.0.1:{gcs.mavlink_port}", "--gcs", gcs.url,
+    )  # fmt: skip
+    deadline = time.monotonic() + 40
+    while time.monotonic() < deadline:
+        r = httpx.get(f"{gcs.url}/api/drones/1", timeout=5)
+        if r.status_code == 200 and r.json()["armed"]:
+            break
+        time.sleep(0.3)
+    else:
+        pytest.fail(f"the simulated vehicle did not arm; agent log:\n{agent.log()}")
+    time.sleep(2.0)  # airborne
+
+    url = f"{gcs.url}/api/drones/1/commands/step-test"
+    # Beyond the agent's limits: refused here, before anything is sent.
+    assert httpx.post(url, json={"axis": "alt", "size": 5.0}, timeout=10).status_code == 422
+    assert (
+        httpx.post(url, json={"axis": "roll", "size_deg": 10, "duration_s": 5}, timeout=10).status_code == 422
+    )
+
+    texts: list[str] = []
+    with connect(gcs.url.replace("http", "ws") + "/ws/live", open_timeout=5) as ws:
+        for body in ({"axis": "alt", "size": 0.5}, {"axis": "yaw", "size_deg": 30, "duration_s": 2}):
+            r = httpx.post(url, json=body, timeout=15)
+            assert r.status_code == 200, (body, r.text, agent.log()[-3000:])
+            assert r.json() == {"command": "step-test", "result": "accepted"}
+        until = time.monotonic() + 15
+        while time.monotonic() < until and not {"alt", "yaw"} <= {t.split()[2] for t in texts}:
+            try:
+                raw = ws.recv(timeout=1)
+            except TimeoutError:
+                continue
+            if isinstance(raw, str):
+                m = json.loads(raw)
+                if m["type"] == "statustext" and m["data"]["text"].startswith("step test:"):
+                    texts.append(m["data"]["text"])
+    # The flight loop ran both steps, on the axes and in the units that were asked for.
+    assert "step test: alt +0.500" in texts, texts
+    assert any(t.startswith("step test: yaw +0.52") for t in texts), texts

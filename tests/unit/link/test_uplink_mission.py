@@ -1,0 +1,94 @@
+"""The uplink's mission messages: sighting updates wait for their sighting's ack and the newest wins;
+footprints batch and survive a failed send; old sightings without a position still parse."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from drone_agent import protocol
+from drone_agent.link.spool import Spool
+from drone_agent.link.uplink import Uplink
+
+
+class FakeSocket:
+    def __init__(self, fail: bool = False) -> None:
+        self.sent: list[Any] = []
+        self.fail = fail
+
+    async def send(self, data: Any) -> None:
+        if self.fail:
+            raise ConnectionError("link down")
+        self.sent.append(data)
+
+
+def _position(n: float) -> protocol.GroundPosition:
+    return protocol.GroundPosition(north_m=n, east_m=0.0, radius_m=1.0)
+
+
+def _update(sid: str, count: int) -> protocol.SightingUpdate:
+    return protocol.SightingUpdate(
+        sighting_id=sid,
+        drone_id=1,
+        last_seen=1.0,
+        observations=count,
+        position=_position(count),
+        best_score=0.5,
+    )
+
+
+def _sighting(sid: str) -> protocol.Sighting:
+    det = protocol.Detection(x1=0, y1=0, x2=1, y2=1, score=0.9, detector="t")
+    return protocol.Sighting(
+        sighting_id=sid,
+        drone_id=1,
+        frame_id=1,
+        capture_time=1.0,
+        detection=det,
+        pose=None,
+        position=_position(1),
+    )
+
+
+def test_an_update_waits_for_its_sighting_and_only_the_newest_is_sent(tmp_path: Path) -> None:
+    up = Uplink("http://gcs", 1, Spool(tmp_path))
+    ws = FakeSocket()
+    up.record_sighting(_sighting("1-abc-s0001"), None)
+    up.update_sighting(_update("1-abc-s0001", 2))
+    asyncio.run(up._send_updates(ws, now=0.0))
+    assert ws.sent == []  # the sighting is not acknowledged yet
+    up.spool.remove(["1-abc-s0001"])
+    up.update_sighting(_update("1-abc-s0001", 3))
+    asyncio.run(up._send_updates(ws, now=1.0))
+    assert [protocol.SightingUpdate.model_validate_json(m).observations for m in ws.sent] == [3]
+    asyncio.run(up._send_updates(ws, now=2.0))
+    assert len(ws.sent) == 1  # in flight: not resent before RESEND_AFTER_S
+
+
+def test_footprints_go_in_batches_and_a_failed_send_keeps_them(tmp_path: Path) -> None:
+    up = Uplink("http://gcs", 1, Spool(tmp_path))
+    up.home = protocol.Home(lat_deg=47.0, lon_deg=8.0)
+    for i in range(3):
+        up.add_footprint(
+            protocol.Footprint(frame_id=i, capture_time=i, polygon_ne_m=[(0, 0), (1, 0), (1, 1)])
+        )
+    with pytest.raises(ConnectionError):
+        asyncio.run(up._send_coverage(FakeSocket(fail=True)))
+    ws = FakeSocket()
+    asyncio.run(up._send_coverage(ws))
+    (msg,) = ws.sent
+    cov = protocol.agent_text.validate_json(msg)
+    assert isinstance(cov, protocol.Coverage)
+    assert [f.frame_id for f in cov.footprints] == [0, 1, 2] and cov.home == up.home
+
+
+def test_a_sighting_from_an_older_agent_parses_with_the_new_defaults() -> None:
+    old = (
+        '{"type":"sighting","sighting_id":"1-abc-0001","drone_id":1,"frame_id":3,"capture_time":1.0,'
+        '"detection":{"x1":0,"y1":0,"x2":1,"y2":1,"score":0.5,"detector":"hog"},"pose":null}'
+    )
+    s = protocol.agent_text.validate_json(old)
+    assert isinstance(s, protocol.Sighting) and s.position is None and s.observations == 1

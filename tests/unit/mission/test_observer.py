@@ -1,0 +1,78 @@
+"""The agent's search observer and the ground station's coverage: geometry only. The boxes here are
+a known ground point projected into the frame (this tests geolocation, clustering and messages, not
+detection: the detector is tested on rendered frames elsewhere)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from backend.coverage.schemas import SearchAreaOut
+from backend.coverage.service import CoverageService, _prepare
+from backend.live.hub import LiveHub
+from drone_agent import protocol
+from drone_agent.geo.camera import body_to_ned
+from drone_agent.geo.cluster import ClusterConfig
+from drone_agent.geo.geolocate import CapturePose, LocalTangentPlane
+from drone_agent.mission.live import SearchObserver
+from drone_agent.mission.run import MissionConfig
+from drone_agent.vision.detectors.base import Detection
+
+HOME = LocalTangentPlane(47.3977, 8.5456, 488.0)
+
+
+def box_of(cfg: MissionConfig, pose: CapturePose, north: float, east: float) -> Detection:
+    cam = cfg.camera()
+    feet = np.array([north - pose.north_m, east - pose.east_m, pose.height_m])
+    px, _ = cam.project_body(feet @ body_to_ned(pose.roll_rad, pose.pitch_rad, pose.yaw_rad))
+    u, v = float(px[0]) + 0.5, float(px[1]) + 0.5  # pixel centre → continuous box edges
+    return Detection(u - 8, v - 40, u + 8, v, 0.6, detector="projected")
+
+
+def test_two_frames_raise_one_sighting_then_updates_refine_it() -> None:
+    cfg = MissionConfig(cluster=ClusterConfig(min_observations=2, high_score=0.95))
+    obs = SearchObserver(cfg, drone_id=1, ltp=HOME, boot="abc123")
+    person = (12.0, 1.0)
+    raised, updates, footprints = [], [], []
+    for i in range(4):
+        pose = CapturePose(0.0, 0.0, 0.0, 20.0, float(i), 0.0)
+        out = obs.process(100.0 + i, i + 1, [box_of(cfg, pose, *person)], pose)
+        raised += out.raised
+        updates += out.updates
+        footprints.append(out.footprint)
+    assert len(raised) == 1
+    sighting, best = raised[0]
+    assert sighting.sighting_id == "1-abc123-s0001" and sighting.observations == 2
+    p = sighting.position
+    assert p is not None and not p.relative and p.lat_deg is not None
+    assert math.hypot(p.north_m - person[0], p.east_m - person[1]) < 0.2
+    assert best.box is not None and best.frame_id in (1, 2)
+    assert [u.observations for u in updates] == [3, 4]
+    assert all(f is not None and len(f.polygon_ne_m) >= 3 and f.polygon_deg for f in footprints)
+
+
+def test_coverage_counts_footprints_against_a_search_area_on_the_globe() -> None:
+    service = CoverageService(sessions=None, hub=LiveHub(), half_size_m=100.0)  # type: ignore[arg-type]
+    lat, lon, _ = HOME.to_geodetic(0.0, 0.0)
+    dlat, dlon = 10.0 / 111_195.0, 10.0 / (111_195.0 * math.cos(math.radians(lat)))
+    area = SearchAreaOut(
+        frame="wgs84",
+        polygon=[(lat, lon), (lat, lon + dlon), (lat + dlat, lon + dlon), (lat + dlat, lon)],
+        area_m2=0.0,
+        updated_by=None,
+        updated_at="2026-01-01T00:00:00Z",  # type: ignore[arg-type]
+    )
+    service._area, service._area_loaded = _prepare(area, 1.0), True
+    half = protocol.Footprint(frame_id=1, capture_time=0, polygon_ne_m=[(0, 0), (0, 5), (10, 5), (10, 0)])
+    home = protocol.Home(lat_deg=HOME.lat0_deg, lon_deg=HOME.lon0_deg, alt_m=HOME.alt0_m)
+    service.add(protocol.Coverage(drone_id=1, home=home, footprints=[half]), flight_id=7)
+    summary = service.summary()
+    assert summary.area is not None and summary.area.area_m2 == pytest.approx(100.0, rel=0.02)
+    assert summary.area_percent == pytest.approx(50.0, abs=6.0)
+    (drone,) = summary.drones
+    assert drone.flight_id == 7 and drone.covered_m2 == pytest.approx(50.0, abs=6.0)
+    doc = service.geojson()
+    assert doc["features"][0]["properties"]["frame"] == "wgs84"
+    assert "<Polygon>" in service.kml()
