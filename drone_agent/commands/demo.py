@@ -1,7 +1,10 @@
 """``searchlight demo``: the ground station and one simulated drone on this machine.
 
 The ground station runs in this process; the simulated agent runs as a child process that dies with
-it. Ctrl-C (or SIGTERM) stops both; nothing is left running.
+it and flies its search mission: a lawnmower over a field with people, the camera and the detector
+on board, sightings with positions and the searched area to the ground station. The mission's
+rectangle becomes the search area (unless one is set), so the share searched shows from the start.
+Ctrl-C (or SIGTERM) stops both; nothing is left running.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import threading
 
 from drone_agent.errors import StartupError
 
@@ -27,6 +31,31 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--mavlink-port", type=int, default=14550, help="UDP port for MAVLink (default 14550)"
     )
     parser.add_argument("--seed", type=int, default=1, help="simulator seed")
+
+
+def mission_area_deg() -> list[tuple[float, float]]:
+    """The simulated agent's default search rectangle as (lat, lon) corners around its launch point."""
+    from drone_agent.config import AgentSettings
+    from drone_agent.geo.geolocate import LocalTangentPlane
+
+    defaults = AgentSettings.model_fields
+    lat0 = defaults["sim_home_lat_deg"].default
+    lon0 = defaults["sim_home_lon_deg"].default
+    n0, n1, e0, e1 = defaults["mission_area_m"].default
+    ltp = LocalTangentPlane(lat0, lon0)
+    return [ltp.to_geodetic(n, e)[:2] for n, e in ((n0, e0), (n0, e1), (n1, e1), (n1, e0))]
+
+
+def set_search_area(url: str) -> None:
+    """Make the mission's rectangle the search area, unless the station already has one."""
+    import httpx
+
+    try:
+        if httpx.get(f"{url}api/search-area", timeout=5).status_code == 404:
+            body = {"name": "demo field", "frame": "wgs84", "polygon": mission_area_deg()}
+            httpx.put(f"{url}api/search-area", json=body, timeout=5).raise_for_status()
+    except httpx.HTTPError as e:  # the demo still runs; only the share searched is missing
+        log.warning("could not set the demo's search area: %s", e)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
                 "--gcs", url.rstrip("/"),
             ]
         )  # fmt: skip
+        threading.Thread(target=set_search_area, args=(url,), name="demo-area", daemon=True).start()
         print(f"Searchlight demo: open {url}  (Ctrl-C stops the ground station and the drone)", flush=True)
 
     try:
