@@ -16,6 +16,8 @@ from sqlalchemy import Engine, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
+from backend.auth import redact
+from backend.auth.ratelimit import LoginLimiter
 from backend.coverage.service import CoverageService
 from backend.drones.state import DroneRegistry
 from backend.flights import service as flights_service
@@ -88,6 +90,7 @@ class GroundStation:
 
             self.redis = RedisBridge(settings.redis_url, self.hub, settings.instance_id)
         self.database_ok = True
+        self.login_limiter = LoginLimiter()
 
     def health(self) -> dict[str, Any]:
         """What ``/api/health`` and the ``status`` live message report; ``degraded`` if anything is down."""
@@ -118,6 +121,7 @@ class GroundStation:
         self.listener.open()
 
     async def start(self) -> None:
+        redact.install()  # the web server's logging is configured by now
         self.hub.bind(asyncio.get_running_loop())
         self.listener.start()
         self._tasks.append(asyncio.create_task(self._watch_links(), name="link-watch"))

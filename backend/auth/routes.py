@@ -6,15 +6,28 @@ from backend.auth import service
 from backend.auth.deps import COOKIE_NAME, identify, token_of
 from backend.auth.schemas import LoginRequest, LoginResponse, OperatorOut, SessionInfo
 from backend.deps import SessionDep, StationDep
+from backend.errors import UnauthorizedError
 
 router = APIRouter(tags=["auth"])
 
 
 @router.post("/api/auth/login", response_model=LoginResponse)
-def login(body: LoginRequest, response: Response, session: SessionDep, station: StationDep) -> LoginResponse:
-    """A token for ``Authorization: Bearer``; the same token is set as an HTTP-only session cookie."""
+def login(
+    body: LoginRequest, request: Request, response: Response, session: SessionDep, station: StationDep
+) -> LoginResponse:
+    """A token for ``Authorization: Bearer``; the same token is set as an HTTP-only session cookie.
+
+    Failed attempts are limited per address and per name (429 once over the budget).
+    """
     hours = station.settings.session_hours
-    token, operator = service.login(session, body.username, body.password, hours)
+    client = request.client.host if request.client else None
+    station.login_limiter.check(client, body.username)
+    try:
+        token, operator = service.login(session, body.username, body.password, hours)
+    except UnauthorizedError:
+        station.login_limiter.failed(client, body.username)
+        raise
+    station.login_limiter.succeeded(client, body.username)
     response.set_cookie(
         COOKIE_NAME, token, max_age=int(hours * 3600), httponly=True, samesite="strict", path="/"
     )

@@ -1,0 +1,168 @@
+"""Security promises, each checked against the real app: every mutating route needs its role (the
+list is taken from the app, so a new route without an entry here fails), failed logins are rate
+limited, paths cannot escape their folders, WebSocket origins are checked, and no password or
+token reaches a log line. (Unsigned MAVLink commands refused on a signed link:
+``tests/integration/link/test_mavlink_peer.py::test_signed_link_refuses_unsigned_commands``.)"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from starlette.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import connect
+
+from backend.app import create_app
+from backend.auth import service
+from backend.db import transaction
+from backend.station import GroundStation
+from tests.conftest import ProcessGroup
+from tests.integration.backend.conftest import make_settings
+from tests.reliability.conftest import start_station
+
+# The least role each mutating route needs; None: open to anyone (the login itself, logout).
+MUTATING_ROUTES: dict[tuple[str, str], str | None] = {
+    ("POST", "/api/auth/login"): None,
+    ("POST", "/api/auth/logout"): None,
+    ("PUT", "/api/drones/{drone_id}/params/{name}"): "engineer",
+    ("POST", "/api/drones/{drone_id}/commands/arm"): "engineer",
+    ("POST", "/api/drones/{drone_id}/commands/disarm"): "engineer",
+    ("POST", "/api/drones/{drone_id}/commands/step-test"): "engineer",
+    ("PATCH", "/api/sightings/{sighting_id}"): "operator",
+    ("PUT", "/api/search-area"): "operator",
+    ("POST", "/api/map/select"): "viewer",  # the caller's own map view
+}
+# A valid body for each, so a refusal is the role check's and not the body's validation.
+BODIES: dict[str, object] = {
+    "/api/drones/{drone_id}/params/{name}": {"value": 0.1},
+    "/api/drones/{drone_id}/commands/step-test": {"axis": "roll"},
+    "/api/sightings/{sighting_id}": {"status": "confirmed"},
+    "/api/search-area": {"polygon": [[8.0, 47.0], [8.001, 47.0], [8.0, 47.001]]},
+    "/api/map/select": {"sighting_id": None},
+}
+ROLES = ["viewer", "operator", "engineer"]
+PASSWORD = "correct horse battery"
+
+
+@pytest.fixture
+def station(tmp_path: Path) -> Iterator[GroundStation]:
+    station = GroundStation(make_settings(tmp_path, map_enabled=False))
+    station.open()
+    with transaction(station.sessions) as session:
+        for role in ROLES:
+            service.add_operator(session, role, PASSWORD, role)
+    yield station
+    station.engine.dispose()
+
+
+@pytest.fixture
+def client(station: GroundStation) -> Iterator[TestClient]:
+    with TestClient(create_app(station)) as c:
+        yield c
+
+
+def _headers(client: TestClient, name: str) -> dict[str, str]:
+    r = client.post("/api/auth/login", json={"username": name, "password": PASSWORD})
+    assert r.status_code == 200, r.text
+    client.cookies.clear()  # the login set a session cookie: later requests authenticate by header only
+    return {"Authorization": f"Bearer {r.json()['token']}"}
+
+
+def _url(path: str) -> str:
+    return path.replace("{drone_id}", "1").replace("{name}", "RLL_RATE_P").replace("{sighting_id}", "x" * 12)
+
+
+def test_every_mutating_route_needs_its_role(client: TestClient) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    mutating = {
+        (method.upper(), path)
+        for path, ops in paths.items()
+        for method in ops
+        if method.upper() in ("POST", "PUT", "PATCH", "DELETE")
+    }
+    assert mutating == set(MUTATING_ROUTES), "a mutating route without its role here: add it"
+    headers = {role: _headers(client, role) for role in ROLES}
+    for (method, path), least in MUTATING_ROUTES.items():
+        if least is None:
+            continue
+        url, body = _url(path), BODIES.get(path, {})
+        anonymous = client.request(method, url, json=body)
+        assert anonymous.status_code == 401, (method, path, anonymous.status_code)
+        for role in ROLES:
+            r = client.request(method, url, json=body, headers=headers[role])
+            if ROLES.index(role) < ROLES.index(least):
+                assert r.status_code == 403, (method, path, role, r.status_code)
+            else:
+                assert r.status_code not in (401, 403), (method, path, role, r.status_code, r.text)
+
+
+def test_failed_logins_are_rate_limited(client: TestClient) -> None:
+    for _ in range(10):
+        r = client.post("/api/auth/login", json={"username": "viewer", "password": "wrong password"})
+        assert r.status_code == 401
+    # Over the budget: refused even with the right password, and for other names from this address.
+    r = client.post("/api/auth/login", json={"username": "viewer", "password": PASSWORD})
+    assert r.status_code == 429 and "too many" in r.json()["message"]
+    other = client.post("/api/auth/login", json={"username": "operator", "password": PASSWORD})
+    assert other.status_code == 429
+
+
+def test_paths_cannot_escape_their_folders(client: TestClient, station: GroundStation) -> None:
+    secret = station.settings.data_dir.parent / "outside.txt"
+    secret.write_text("not for the browser")
+    headers = _headers(client, "engineer")
+    for url in [
+        "/../outside.txt",
+        "/%2e%2e/outside.txt",
+        "/..%2foutside.txt",
+        "/js/..%2f..%2f..%2foutside.txt",
+        "/api/sightings/..%2f..%2foutside.txt/snapshot.jpg",
+        "/api/flights/..%2f..%2foutside.txt/tlog",
+    ]:
+        r = client.get(url, headers=headers)
+        assert "not for the browser" not in r.text, url
+        assert r.status_code in (404, 422), (url, r.status_code)
+
+
+def test_websocket_origins_are_checked(client: TestClient) -> None:
+    for path in ("/ws/live", "/ws/agent"):
+        evil = {"origin": "https://evil.example"}
+        with (
+            pytest.raises(WebSocketDisconnect) as refused,
+            client.websocket_connect(path, headers=evil) as ws,
+        ):
+            ws.receive_text()
+        assert refused.value.code == 1008, path
+
+
+def test_no_password_or_token_in_the_log(processes: ProcessGroup, tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    add = subprocess.run(
+        [sys.executable, "-m", "drone_agent", "gcs", "user", "add", "erin", "--role", "engineer",
+         "--data-dir", str(data)],
+        input=f"{PASSWORD}\n", capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    station = start_station(processes, "gcs", data)
+    login = f"{station.url}/api/auth/login"
+    wrong = httpx.post(login, json={"username": "erin", "password": "hunter2-wrong"})
+    assert wrong.status_code == 401
+    r = httpx.post(login, json={"username": "erin", "password": PASSWORD})
+    token = r.json()["token"]
+    assert httpx.get(f"{station.url}/api/sightings", params={"token": token}).status_code == 401
+    httpx.get(f"{station.url}/api/sightings", headers={"Authorization": f"Bearer {token}"}).raise_for_status()
+    with connect(f"{station.ws}/ws/live?token={token}", open_timeout=10) as ws:
+        ws.recv(timeout=10)
+    # A wrong token in the URL: refused, and not logged either.
+    with pytest.raises(InvalidStatus), connect(f"{station.ws}/ws/live?token=wrong-{token[:10]}") as ws:
+        ws.recv(timeout=10)
+    station.proc.stop()
+    log = station.proc.log() + add.stdout + add.stderr
+    assert "erin" in log or "/api/auth/login" in log  # the log is there and has the requests
+    for secret in (PASSWORD, "hunter2-wrong", token, token[:10]):
+        assert secret not in log, f"a secret is in the log:\n{log[-3000:]}"
