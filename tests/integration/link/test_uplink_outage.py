@@ -30,7 +30,7 @@ def test_thirty_second_outage_loses_no_sighting(processes: ProcessGroup, tmp_pat
     data = tmp_path / "agent"
     try:
         agent = processes.start(
-            "agent", "agent", "--sim", "--mavlink", f"udpout:127.0.0.1:{free_udp_port()}",
+            "agent", "agent", "--sim", "--no-sim-mission", "--mavlink", f"udpout:127.0.0.1:{free_udp_port()}",
             "--gcs", proxy.url, "--data-dir", str(data), "--frame-hz", "5",
         )  # fmt: skip
         r = gcs.received
