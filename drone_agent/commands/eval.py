@@ -18,6 +18,9 @@ from drone_agent.errors import StartupError
 
 log = logging.getLogger(__name__)
 
+DEFAULT_DETECTOR = "ssdlite-aerial"
+"""The search's default: the aerial fine-tuned SSD at the operating point in its manifest."""
+
 
 def parse_tiles(text: str) -> tuple[int, int] | None:
     """``off``, ``320`` or ``320x64`` (tile side x overlap, pixels)."""
@@ -36,7 +39,9 @@ def parse_tiles(text: str) -> tuple[int, int] | None:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="folder with labels.json (or a COCO JSON)")
-    parser.add_argument("--detector", default="ssdlite", help="detector name (default: ssdlite)")
+    parser.add_argument(
+        "--detector", default=DEFAULT_DETECTOR, help=f"detector name (default: {DEFAULT_DETECTOR})"
+    )
     parser.add_argument(
         "--tiles",
         type=parse_tiles,
@@ -55,7 +60,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--no-whole-frame", action="store_true", help="with --tiles, skip the whole-frame pass"
     )
     parser.add_argument(
-        "--threshold", type=float, default=0.5, help="score for precision/recall (default 0.5)"
+        "--threshold",
+        type=float,
+        default=None,
+        help="score for precision/recall (default: the detector's operating point, else 0.5)",
     )
     parser.add_argument(
         "--min-score", type=float, default=0.05, help="lowest score kept for AP (default 0.05)"
@@ -71,7 +79,7 @@ def evaluate_detector(
     tiles: tuple[int, int] | None = None,
     whole_frame: bool = True,
     proposals: int | None = None,
-    threshold: float = 0.5,
+    threshold: float | None = None,
     min_score: float = 0.05,
     threads: int = 1,
     limit: int = 0,
@@ -89,6 +97,9 @@ def evaluate_detector(
     if limit:
         images = images[:limit]
     det = create(detector_name, threshold=min_score, threads=threads, **detector_config)
+    operating = getattr(det, "operating_point", None)
+    if threshold is None:
+        threshold = float(operating["threshold"]) if operating else 0.5
     if tiles is not None:
         det = TiledDetector(det, tile=tiles[0], overlap=tiles[1], whole_frame=whole_frame)
     elif proposals is not None:
@@ -133,6 +144,7 @@ def evaluate_detector(
         "images": rep.images,
         "persons": rep.persons,
         "threads": threads,
+        "operating_point": operating,
     }
 
 

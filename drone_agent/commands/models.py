@@ -1,4 +1,9 @@
-"""`searchlight models fetch mobilenet-ssd`: download the paper's Caffe model, checked, where online."""
+"""`searchlight models fetch mobilenet-ssd`: download the paper's Caffe model, checked, where online.
+
+`searchlight models train`: fine-tune the aerial person SSD from the training data (PyTorch, the
+``train`` extra), export it to ONNX with its static int8 variant, and choose its operating point
+on the validation set.
+"""
 
 from __future__ import annotations
 
@@ -32,6 +37,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     f.add_argument("model", choices=["mobilenet-ssd"])
     f.add_argument("--dest", type=Path, help="folder (default: the models folder's mobilenet-ssd/)")
     f.add_argument("--timeout", type=float, default=30.0, help="seconds per download")
+    t = sub.add_parser(
+        "train", help="fine-tune the aerial person SSD (ssdlite-aerial); needs the train extra"
+    )
+    t.add_argument("--data", type=Path, default=None, help="training set (default: the shared aerial_train)")
+    t.add_argument("--val", type=Path, default=None, help="validation set (default: the shared aerial_dev)")
+    t.add_argument("--out", type=Path, default=None, help="output folder (default: the models folder)")
+    t.add_argument("--steps", type=int, default=None, help="optimiser steps (default: the shipped run's)")
+    t.add_argument("--batch", type=int, default=None, help="crops per step")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=2, help="PyTorch threads (the figures depend on it)")
+    t.add_argument("--limit-images", type=int, default=0, help="only N training images (smoke tests)")
+    t.add_argument("--checkpoint", type=Path, default=None, help="save the weights here every 100 steps")
+    t.add_argument("--no-int8", action="store_true", help="skip the static int8 model")
+    t.add_argument("--no-val", action="store_true", help="skip choosing the operating point")
 
 
 def fetch(dest: Path, timeout: float) -> dict[str, str]:
@@ -58,7 +77,23 @@ def fetch(dest: Path, timeout: float) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.action == "train":
+        return train(args)
     from drone_agent.vision.detectors.caffe_ssd import mobilenet_ssd_dir
 
     fetch(args.dest or mobilenet_ssd_dir(), args.timeout)
     return 0
+
+
+def train(args: argparse.Namespace) -> int:
+    import logging
+
+    try:
+        from drone_agent.training import cli
+    except ModuleNotFoundError as e:
+        raise StartupError(
+            f"training needs PyTorch ({e.name} is not installed); "
+            "install it with: pip install 'searchlight[train]'"
+        ) from e
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    return cli.run(args)

@@ -21,6 +21,8 @@ __all__ = ["REGISTRY", "Detection", "Detector", "StageTimer", "available", "crea
 REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
     "ssdlite": ("drone_agent.vision.detectors.onnx_ssd", "create_ssdlite", {"variant": "fp32"}),
     "ssdlite-int8": ("drone_agent.vision.detectors.onnx_ssd", "create_ssdlite", {"variant": "int8"}),
+    "ssdlite-aerial": ("drone_agent.vision.detectors.aerial_ssd", "create_aerial", {"variant": "fp32"}),
+    "ssdlite-aerial-int8": ("drone_agent.vision.detectors.aerial_ssd", "create_aerial", {"variant": "int8"}),
     "ssdlite-opencv": ("drone_agent.vision.detectors.opencv_ssd", "create_ssdlite_opencv", {}),
     "hog": ("drone_agent.vision.detectors.hog", "create_hog", {}),
     "haar": ("drone_agent.vision.detectors.haar", "create_haar", {}),

@@ -1,0 +1,196 @@
+"""The aerial SSDLite in PyTorch: MobileNetV2 up to stride 16, heads on stride 8 and 16.
+
+The backbone and the stride-16 head start from the shipped stock SSD (its ONNX weights, batch norm
+already folded into the convolutions by the conversion), so fine-tuning begins from COCO/VOC features.
+People 10-60 px tall need finer anchors than the stock 30 px ones: the stock model's stride-32
+and coarser layers (people over ~100 px) are dropped, which also makes a whole 1280x720 frame
+affordable, and a new head reads the stride-8 features (block 6's expansion, 192 channels).
+
+Input and outputs match the stock graph: NHWC float RGB 0..255 in (normalised inside),
+``box_encodings`` N x K x 4 (ty, tx, th, tw) and ``class_logits`` N x K x 2 (background, person)
+out, anchors layer by layer, row-major over the grid, anchor fastest. Any input whose sides are
+multiples of 16 works; the anchors for it come from ``aerial_anchors`` (numpy).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as nnf
+from torch import Tensor, nn
+
+# (expansion, output channels, stride) of MobileNetV2's bottlenecks 0..13 (the 14th is cut).
+BLOCKS: tuple[tuple[int, int, int], ...] = (
+    (1, 16, 1),
+    (6, 24, 2),
+    (6, 24, 1),
+    (6, 32, 2),
+    (6, 32, 1),
+    (6, 32, 1),
+    (6, 64, 2),
+    (6, 64, 1),
+    (6, 64, 1),
+    (6, 64, 1),
+    (6, 96, 1),
+    (6, 96, 1),
+    (6, 96, 1),
+    (6, 160, 2),
+)
+ANCHORS_PER_CELL = 3
+
+
+class TfConv(nn.Conv2d):
+    """A 3x3 convolution padded like TensorFlow's SAME: at stride 2 on even sides only bottom/right.
+
+    The pretrained weights were learnt with that padding; symmetric padding would shift every
+    feature by half a pixel. Sides are even at every stride-2 layer for inputs that are multiples of
+    16, so a constant pad is exact and the ONNX export keeps dynamic height and width.
+    """
+
+    def __init__(self, cin: int, cout: int, stride: int, groups: int = 1) -> None:
+        super().__init__(cin, cout, 3, stride, padding=0 if stride == 2 else 1, groups=groups)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.stride[0] == 2:
+            # TensorFlow SAME: odd sides pad one each side, even sides one at the end. The export
+            # traces a multiple of 16, so the graph holds the even case for every layer.
+            ph, pw = 1 - x.shape[2] % 2, 1 - x.shape[3] % 2
+            x = nnf.pad(x, (1 - pw, 1, 1 - ph, 1))
+        return super().forward(x)
+
+
+class Bottleneck(nn.Module):
+    def __init__(self, cin: int, expansion: int, cout: int, stride: int) -> None:
+        super().__init__()
+        mid = cin * expansion
+        self.expand: nn.Conv2d | None = nn.Conv2d(cin, mid, 1) if expansion != 1 else None
+        self.depthwise: nn.Conv2d = TfConv(mid, mid, stride, groups=mid)
+        self.project: nn.Conv2d = nn.Conv2d(mid, cout, 1)
+        self.residual = stride == 1 and cin == cout
+
+    def expanded(self, x: Tensor) -> Tensor:
+        return nnf.relu6(self.expand(x)) if self.expand is not None else x
+
+    def rest(self, x: Tensor, e: Tensor) -> Tensor:
+        y: Tensor = self.project(nnf.relu6(self.depthwise(e)))
+        return x + y if self.residual else y
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.rest(x, self.expanded(x))
+
+
+class SsdliteHead(nn.Module):
+    """SSDLite box predictor: depthwise 3x3 + ReLU6 + pointwise, one branch for classes, one for boxes."""
+
+    def __init__(self, cin: int, anchors: int) -> None:
+        super().__init__()
+        self.cls_dw = nn.Conv2d(cin, cin, 3, padding=1, groups=cin)
+        self.cls_pw = nn.Conv2d(cin, anchors * 2, 1)
+        self.box_dw = nn.Conv2d(cin, cin, 3, padding=1, groups=cin)
+        self.box_pw = nn.Conv2d(cin, anchors * 4, 1)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        n = x.shape[0]
+        cls = self.cls_pw(nnf.relu6(self.cls_dw(x))).permute(0, 2, 3, 1).reshape(n, -1, 2)
+        box = self.box_pw(nnf.relu6(self.box_dw(x))).permute(0, 2, 3, 1).reshape(n, -1, 4)
+        return box, cls
+
+
+class AerialSsd(nn.Module):
+    """MobileNetV2-SSDLite for small people: heads at stride 8 (192 ch) and 16 (576 ch)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stem = TfConv(3, 32, 2)
+        blocks: list[Bottleneck] = []
+        cin = 32
+        for t, c, s in BLOCKS:
+            blocks.append(Bottleneck(cin, t, c, s))
+            cin = c
+        self.blocks = nn.ModuleList(blocks)
+        self.bottlenecks: tuple[Bottleneck, ...] = tuple(blocks)
+        """The same modules as ``blocks``, typed (a ModuleList yields plain Modules)."""
+        self.head8 = SsdliteHead(192, ANCHORS_PER_CELL)
+        self.head16 = SsdliteHead(576, ANCHORS_PER_CELL)
+        # The new head starts out saying "background" everywhere (prior 1 %), so the first steps
+        # are not swamped by its random false alarms.
+        nn.init.normal_(self.head8.cls_pw.weight, std=0.01)
+        nn.init.normal_(self.head8.box_pw.weight, std=0.01)
+        assert self.head8.cls_pw.bias is not None and self.head8.box_pw.bias is not None
+        nn.init.constant_(self.head8.cls_pw.bias, 0.0)
+        self.head8.cls_pw.bias.data[1::2] = float(np.log(0.01 / 0.99))
+        nn.init.zeros_(self.head8.box_pw.bias)
+
+    def forward(self, image_nhwc: Tensor) -> tuple[Tensor, Tensor]:
+        x = image_nhwc.permute(0, 3, 1, 2) * (2.0 / 255.0) - 1.0
+        x = nnf.relu6(self.stem(x))
+        feats: list[Tensor] = []
+        for i, block in enumerate(self.bottlenecks):
+            e = block.expanded(x)
+            if i == 6:
+                feats.append(e)  # stride 8, before block 6's stride-2 depthwise
+            if i == 13:
+                feats.append(e)  # stride 16, before block 13's stride-2 depthwise
+                break
+            x = block.rest(x, e)
+        b8, c8 = self.head8(feats[0])
+        b16, c16 = self.head16(feats[1])
+        return torch.cat([b8, b16], dim=1), torch.cat([c8, c16], dim=1)
+
+    def frozen_prefix(self) -> list[nn.Module]:
+        """The stem and the blocks at strides 2-4 plus the first at stride 8: generic edges and
+        blobs, and the costliest layers to back-propagate on a CPU."""
+        return [self.stem, *self.blocks[:4]]
+
+
+def _onnx_weights(path: Path) -> dict[str, np.ndarray]:
+    import onnx
+    from onnx import numpy_helper
+
+    graph = onnx.load(str(path)).graph
+    inits = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
+    out: dict[str, np.ndarray] = {}
+    for node in graph.node:
+        if node.op_type != "Conv":
+            continue
+        out[node.name + ":w"] = inits[node.input[1]]
+        if len(node.input) > 2:
+            out[node.name + ":b"] = inits[node.input[2]]
+    return out
+
+
+def load_stock_weights(model: AerialSsd, onnx_path: Path) -> int:
+    """Copy the stock SSD's backbone and its first box predictor into ``model``; returns tensors set."""
+    w = _onnx_weights(onnx_path)
+    fe = "FeatureExtractor/MobilenetV2/"
+    pairs: list[tuple[nn.Conv2d, str]] = [(model.stem, fe + "Conv/Conv2D")]
+    for i, block in enumerate(model.bottlenecks):
+        name = fe + ("expanded_conv" if i == 0 else f"expanded_conv_{i}")
+        if block.expand is not None:
+            pairs.append((block.expand, f"{name}/expand/Conv2D"))
+        pairs.append((block.depthwise, f"{name}/depthwise/depthwise"))
+        pairs.append((block.project, f"{name}/project/Conv2D"))
+    p = "BoxPredictor_0/"
+    pairs += [
+        (model.head16.cls_dw, p + "ClassPredictor_depthwise/depthwise"),
+        (model.head16.cls_pw, p + "ClassPredictor/BiasAdd"),
+        (model.head16.box_dw, p + "BoxEncodingPredictor_depthwise/depthwise"),
+        (model.head16.box_pw, p + "BoxEncodingPredictor/BiasAdd"),
+    ]
+    n = 0
+    with torch.no_grad():
+        for conv, key in pairs:
+            weight = torch.from_numpy(w[key + ":w"].copy())
+            if tuple(weight.shape) != tuple(conv.weight.shape):
+                raise ValueError(f"{key}: shape {tuple(weight.shape)} != {tuple(conv.weight.shape)}")
+            conv.weight.copy_(weight)
+            n += 1
+            if conv.bias is not None:
+                bias = w.get(key + ":b")
+                conv.bias.copy_(
+                    torch.from_numpy(bias.copy()) if bias is not None else torch.zeros_like(conv.bias)
+                )
+                n += 1
+    return n

@@ -1,0 +1,247 @@
+"""The aerial person SSD (`ssdlite-aerial`, `ssdlite-aerial-int8`): fine-tuned for people seen from a drone.
+
+A fully convolutional SSDLite run on the whole frame at native resolution (the frame scaled by the
+manifest's ``scale``, then padded to a multiple of 16), with anchors 6-52 px on strides 8 and 16
+generated for that grid. Decoding and NMS are the stock SSD's numpy code; only onnxruntime runs the
+network. The score threshold and the input scale default to the operating point in the manifest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from drone_agent.errors import StartupError
+from drone_agent.vision.detectors.base import (
+    Detection,
+    Detector,
+    Frame,
+    check_model_file,
+    load_manifest,
+    models_dir,
+)
+from drone_agent.vision.detectors.nms import nms
+from drone_agent.vision.detectors.ssd import decode_boxes, sigmoid
+
+MANIFEST = "ssdlite_aerial.json"
+GRID_MULTIPLE = 16
+"""Input sides must be multiples of the coarsest stride."""
+
+
+@dataclass(frozen=True, slots=True)
+class AnchorLayer:
+    stride: int
+    sizes_hw: tuple[tuple[float, float], ...]
+    """Anchor (height, width) in input pixels, in the order of the head's channels."""
+
+
+def anchor_layers(manifest_anchors: dict[str, Any]) -> tuple[AnchorLayer, ...]:
+    return tuple(
+        AnchorLayer(int(layer["stride"]), tuple((float(h), float(w)) for h, w in layer["sizes_hw"]))
+        for layer in manifest_anchors["layers"]
+    )
+
+
+def aerial_anchors(layers: tuple[AnchorLayer, ...], input_hw: tuple[int, int]) -> npt.NDArray[np.float32]:
+    """Anchors for an input of ``input_hw`` pixels: K x 4 (ymin, xmin, ymax, xmax) normalised to it,
+    layer by layer, row-major over the grid, anchor fastest (the order of the network's outputs)."""
+    ih, iw = input_hw
+    out = []
+    for layer in layers:
+        gh, gw = math.ceil(ih / layer.stride), math.ceil(iw / layer.stride)
+        yc = (np.arange(gh) + 0.5) * layer.stride
+        xc = (np.arange(gw) + 0.5) * layer.stride
+        yy, xx = np.meshgrid(yc, xc, indexing="ij")
+        sizes = np.asarray(layer.sizes_hw, dtype=np.float64)
+        a = len(sizes)
+        yy = np.repeat(yy.reshape(-1), a)
+        xx = np.repeat(xx.reshape(-1), a)
+        h = np.tile(sizes[:, 0], gh * gw)
+        w = np.tile(sizes[:, 1], gh * gw)
+        out.append(np.stack([(yy - h / 2) / ih, (xx - w / 2) / iw, (yy + h / 2) / ih, (xx + w / 2) / iw], 1))
+    return np.concatenate(out).astype(np.float32)
+
+
+@dataclass(frozen=True, slots=True)
+class AerialConfig:
+    """Settings of the aerial SSD. ``None`` means: the operating point in the model's manifest."""
+
+    variant: str = "fp32"
+    """``fp32`` or ``int8`` (static QDQ)."""
+    threshold: float | None = None
+    """Minimum person score, 0..1."""
+    scale: float | None = None
+    """Frame pixels to network pixels (1.0: native resolution), 0.25..3."""
+    nms_iou: float = 0.45
+    threads: int = 1
+    """Intra-op threads of the runtime, 1..16."""
+    max_detections: int = 200
+    model_path: str | None = None
+    """Another ONNX file with the same inputs and outputs (e.g. a freshly trained one)."""
+    manifest_path: str | None = None
+    warm_up: bool = True
+
+    def __post_init__(self) -> None:
+        if self.variant not in ("fp32", "int8"):
+            raise StartupError(f"ssdlite-aerial variant must be fp32 or int8, not {self.variant!r}")
+        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
+            raise StartupError(f"threshold must be within 0..1, not {self.threshold}")
+        if self.scale is not None and not 0.25 <= self.scale <= 3.0:
+            raise StartupError(f"scale must be within 0.25..3, not {self.scale}")
+        if not 0.0 < self.nms_iou <= 1.0:
+            raise StartupError(f"nms_iou must be within (0, 1], not {self.nms_iou}")
+        if not 1 <= self.threads <= 16:
+            raise StartupError(f"threads must be within 1..16, not {self.threads}")
+
+
+def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, int, int]:
+    """(scaled h, scaled w, padded h, padded w) of the network input for a frame."""
+    sh, sw = max(1, round(frame_hw[0] * scale)), max(1, round(frame_hw[1] * scale))
+    m = GRID_MULTIPLE
+    return sh, sw, math.ceil(sh / m) * m, math.ceil(sw / m) * m
+
+
+class AerialSsdDetector(Detector):
+    def __init__(self, cfg: AerialConfig, name: str = "ssdlite-aerial") -> None:
+        super().__init__()
+        import onnxruntime as ort
+
+        manifest_path = Path(cfg.manifest_path) if cfg.manifest_path else models_dir() / MANIFEST
+        self.manifest = load_manifest(manifest_path)
+        entry = self.manifest if cfg.variant == "fp32" else self.manifest.get("int8")
+        if entry is None:
+            raise StartupError(f"{manifest_path} has no int8 model; run: searchlight models train")
+        if cfg.model_path:
+            path, expected = Path(cfg.model_path), None
+        else:
+            path, expected = manifest_path.parent / entry["file"], entry["sha256"]
+        check_model_file(path, expected)
+        op = self.manifest.get("operating_point", {})
+        self.operating_point: dict[str, Any] = {
+            "threshold": float(op.get("threshold", 0.5)),
+            "scale": float(op.get("scale", 1.0)),
+            "tiles": op.get("tiles"),
+        }
+        """What the manifest says to run at (chosen on the validation set); settings override it."""
+        self.threshold = float(
+            cfg.threshold if cfg.threshold is not None else self.operating_point["threshold"]
+        )
+        self.scale = float(cfg.scale if cfg.scale is not None else self.operating_point["scale"])
+        self.layers = anchor_layers(self.manifest["anchors"])
+        self.cfg = cfg
+        self.name = name
+        self.threads = cfg.threads
+        self.runtime = f"onnxruntime-{cfg.variant}"
+        self._anchors: dict[tuple[int, int], npt.NDArray[np.float32]] = {}
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = cfg.threads
+        so.inter_op_num_threads = 1
+        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.log_severity_level = 3
+        # No busy-waiting: on the Pi these cores are shared with the flight loop.
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        try:
+            self.session = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        except Exception as e:  # onnxruntime raises its own untyped errors for bad files
+            raise StartupError(f"model file cannot be loaded: {path}: {str(e).splitlines()[0]}") from e
+        self._input = self.session.get_inputs()[0].name
+        if cfg.warm_up:
+            self.warm_up((720, 1280))
+
+    def anchors(self, input_hw: tuple[int, int]) -> npt.NDArray[np.float32]:
+        a = self._anchors.get(input_hw)
+        if a is None:
+            a = self._anchors[input_hw] = aerial_anchors(self.layers, input_hw)
+        return a
+
+    def preprocess(self, frame_bgr: Frame) -> npt.NDArray[np.float32]:
+        """The network input for one frame: scaled, RGB, padded with black to a multiple of 16."""
+        sh, sw, ph, pw = padded_input_hw(frame_bgr.shape[:2], self.scale)
+        img = frame_bgr
+        if (sh, sw) != frame_bgr.shape[:2]:
+            interp = cv2.INTER_AREA if self.scale < 1 else cv2.INTER_LINEAR
+            img = np.asarray(cv2.resize(frame_bgr, (sw, sh), interpolation=interp), dtype=np.uint8)
+        out = np.zeros((ph, pw, 3), np.float32)
+        out[:sh, :sw] = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        return out
+
+    def postprocess(
+        self, enc: npt.NDArray[np.float32], logits: npt.NDArray[np.float32], input_hw: tuple[int, int]
+    ) -> list[Detection]:
+        thr = self.threshold
+        logit_thr = -np.inf if thr <= 0 else (np.inf if thr >= 1 else float(np.log(thr / (1 - thr))))
+        idx = np.flatnonzero(logits[:, 1] >= logit_thr)
+        if idx.size == 0:
+            return []
+        scores = sigmoid(logits[idx, 1])
+        boxes = decode_boxes(enc[idx], self.anchors(input_hw)[idx])
+        ih, iw = input_hw
+        k = 1.0 / self.scale
+        xyxy = np.stack(
+            [boxes[:, 1] * iw * k, boxes[:, 0] * ih * k, boxes[:, 3] * iw * k, boxes[:, 2] * ih * k], axis=1
+        )
+        keep = nms(xyxy, scores, self.cfg.nms_iou, self.cfg.max_detections)
+        return [
+            Detection(
+                float(xyxy[i, 0]),
+                float(xyxy[i, 1]),
+                float(xyxy[i, 2]),
+                float(xyxy[i, 3]),
+                float(scores[i]),
+                detector=self.name,
+            )
+            for i in keep
+        ]
+
+    def infer(
+        self, batch: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        enc, logits = self.session.run(["box_encodings", "class_logits"], {self._input: batch})
+        return np.asarray(enc), np.asarray(logits)
+
+    def detect(self, frame_bgr: Frame) -> list[Detection]:
+        return self.detect_many([frame_bgr])[0]
+
+    def detect_many(self, frames_bgr: list[Frame]) -> list[list[Detection]]:
+        """Frames of one size go through in one batch; boxes are clipped to each frame."""
+        out: list[list[Detection]] = [[] for _ in frames_bgr]
+        by_size: dict[tuple[int, ...], list[int]] = {}
+        for i, f in enumerate(frames_bgr):
+            by_size.setdefault(tuple(f.shape[:2]), []).append(i)
+        for idxs in by_size.values():
+            with self.timer.stage("preprocess"):
+                batch = np.stack([self.preprocess(frames_bgr[i]) for i in idxs])
+            with self.timer.stage("infer"):
+                enc, logits = self.infer(batch)
+            with self.timer.stage("postprocess"):
+                for j, i in enumerate(idxs):
+                    fh, fw = frames_bgr[i].shape[:2]
+                    dets = self.postprocess(enc[j], logits[j], (batch.shape[1], batch.shape[2]))
+                    out[i] = [_clip(d, fw, fh) for d in dets]
+        return out
+
+
+def _clip(d: Detection, fw: int, fh: int) -> Detection:
+    return Detection(
+        min(max(d.x1, 0.0), fw),
+        min(max(d.y1, 0.0), fh),
+        min(max(d.x2, 0.0), fw),
+        min(max(d.y2, 0.0), fh),
+        d.score,
+        d.label,
+        d.detector,
+    )
+
+
+def create_aerial(cfg: AerialConfig, name: str = "ssdlite-aerial") -> AerialSsdDetector:
+    return AerialSsdDetector(cfg, name)
+
+
+CONFIG: dict[str, Any] = {"create_aerial": AerialConfig}
