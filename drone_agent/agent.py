@@ -236,6 +236,7 @@ class Agent:
         )
         self.stopping = threading.Event()
         self._links_up = False
+        self._signalled: int | None = None
 
     def pose(self) -> Pose:
         """The pose a frame is tagged with at capture."""
@@ -284,7 +285,11 @@ class Agent:
             " (signed)" if self.signing_key else "",
         )
         try:
-            while not self.stopping.wait(SUPERVISOR_PERIOD_S):
+            while not self.stopping.is_set():
+                if self._signalled is not None:
+                    log.info("stopping on signal %d", self._signalled)
+                    break
+                time.sleep(SUPERVISOR_PERIOD_S)
                 if self.pilot is not None:
                     self.pilot.step(time.monotonic())
         finally:
@@ -319,8 +324,10 @@ class Agent:
             )
 
     def request_stop(self, signum: int, _frame: FrameType | None) -> None:
-        log.info("stopping on signal %d", signum)
-        self.stopping.set()
+        # Only a flag: a handler runs between two bytecodes of the main thread, which may hold the
+        # very lock that Event.set() or logging would take (Event.set() during Event.wait() there
+        # deadlocks, and did, under load). The supervisor loop sees the flag within a period.
+        self._signalled = signum
 
 
 def mission_settings(settings: AgentSettings) -> LiveMissionSettings:
