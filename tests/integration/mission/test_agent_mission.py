@@ -4,7 +4,8 @@ the vision process, and a sighting with a position arrives at the REST API; the 
 exports as GeoJSON and counts against the search area.
 
 Short by configuration: one 20 m lane at 12 m height, one person near it wearing the photograph the
-stock SSD finds at this size (see test_short_mission). The placed position is used only to score.
+stock SSD finds at this size (see test_short_mission); the stock SSD is named so the test does not
+change when a better default detector is installed. The placed position is used only to score.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ mission_lane_spacing_m = 6.0
 sim_people_at = [[{PERSON_NE[0]}, {PERSON_NE[1]}]]
 sim_people_sprite = "grace_hopper"
 camera_fps = 4.0
+detector = "ssdlite"
 """
 HOME = (47.3977, 8.5456)  # the agent's default simulated launch point
 
