@@ -15,6 +15,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from backend.auth.schemas import SessionInfo
+from backend.coverage.schemas import CoverageSummary, SearchAreaOut
 from backend.drones.schemas import DroneLive
 from backend.flights.schemas import EventOut
 from backend.map.schemas import MapInfo, MapSelect
@@ -29,6 +30,7 @@ MODELS: tuple[type[BaseModel], ...] = (
     protocol.Detection,
     protocol.Pose,
     protocol.FrameMeta,
+    protocol.Footprint,
     DroneLive,
     SightingOut,
     SightingPage,
@@ -40,6 +42,8 @@ MODELS: tuple[type[BaseModel], ...] = (
     SessionInfo,
     MapInfo,
     MapSelect,
+    CoverageSummary,
+    SearchAreaOut,
 )
 
 # Each JSON text message on /ws/live is {"type": TYPE, "data": ...}; here is what each data is.
@@ -55,6 +59,9 @@ LIVE_MESSAGES: dict[str, str] = {
     "statustext": "{drone: int, severity: str, text: str}",
     "event": "EventOut",
     "map_select": "MapSelect",
+    "coverage": "CoverageSummary",
+    "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, "
+    "footprints: Footprint[]}",
 }
 
 

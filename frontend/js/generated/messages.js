@@ -16,7 +16,9 @@ export const LIVE_MESSAGES = {
   "detections": "{drone, frame_id, capture_time, width, height, detections: Detection[]}",
   "statustext": "{drone: int, severity: str, text: str}",
   "event": "EventOut",
-  "map_select": "MapSelect"
+  "map_select": "MapSelect",
+  "coverage": "CoverageSummary",
+  "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, footprints: Footprint[]}"
 };
 /** PID_TUNING axis number → the loop it reports (rate loops in rad/s, altitude in m). */
 export const PID_AXES = {"1": "roll", "2": "pitch", "3": "yaw", "15": "alt"};
@@ -354,6 +356,201 @@ export const PARAMETERS = [
   }
 ];
 export const SCHEMAS = {
+  "CoverageSummary": {
+    "$defs": {
+      "DroneCoverage": {
+        "description": "One drone's searched ground in one flight.",
+        "properties": {
+          "area_percent": {
+            "anyOf": [
+              {
+                "type": "number"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "description": "share of the search area this drone searched",
+            "title": "Area Percent"
+          },
+          "covered_m2": {
+            "title": "Covered M2",
+            "type": "number"
+          },
+          "drone": {
+            "title": "Drone",
+            "type": "integer"
+          },
+          "flight_id": {
+            "anyOf": [
+              {
+                "type": "integer"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "title": "Flight Id"
+          },
+          "frames": {
+            "description": "frames whose footprint was counted",
+            "title": "Frames",
+            "type": "integer"
+          },
+          "home": {
+            "anyOf": [
+              {
+                "$ref": "#/$defs/Home"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "description": "origin of the local metres; None without GPS"
+          }
+        },
+        "required": [
+          "drone",
+          "flight_id",
+          "frames",
+          "covered_m2",
+          "area_percent",
+          "home"
+        ],
+        "title": "DroneCoverage",
+        "type": "object"
+      },
+      "Home": {
+        "properties": {
+          "lat_deg": {
+            "title": "Lat Deg",
+            "type": "number"
+          },
+          "lon_deg": {
+            "title": "Lon Deg",
+            "type": "number"
+          }
+        },
+        "required": [
+          "lat_deg",
+          "lon_deg"
+        ],
+        "title": "Home",
+        "type": "object"
+      },
+      "SearchAreaOut": {
+        "additionalProperties": false,
+        "properties": {
+          "area_m2": {
+            "description": "the polygon's area",
+            "title": "Area M2",
+            "type": "number"
+          },
+          "frame": {
+            "default": "wgs84",
+            "enum": [
+              "wgs84",
+              "local"
+            ],
+            "title": "Frame",
+            "type": "string"
+          },
+          "name": {
+            "default": "",
+            "maxLength": 128,
+            "title": "Name",
+            "type": "string"
+          },
+          "polygon": {
+            "items": {
+              "maxItems": 2,
+              "minItems": 2,
+              "prefixItems": [
+                {
+                  "type": "number"
+                },
+                {
+                  "type": "number"
+                }
+              ],
+              "type": "array"
+            },
+            "maxItems": 1000,
+            "minItems": 3,
+            "title": "Polygon",
+            "type": "array"
+          },
+          "updated_at": {
+            "format": "date-time",
+            "title": "Updated At",
+            "type": "string"
+          },
+          "updated_by": {
+            "anyOf": [
+              {
+                "type": "string"
+              },
+              {
+                "type": "null"
+              }
+            ],
+            "title": "Updated By"
+          }
+        },
+        "required": [
+          "polygon",
+          "area_m2",
+          "updated_by",
+          "updated_at"
+        ],
+        "title": "SearchAreaOut",
+        "type": "object"
+      }
+    },
+    "description": "The live ``coverage`` message's data and ``GET /api/coverage``. ``area_percent``: share of the\nsearch area seen by any drone (None when no area is set or none can be related to it).",
+    "properties": {
+      "area": {
+        "anyOf": [
+          {
+            "$ref": "#/$defs/SearchAreaOut"
+          },
+          {
+            "type": "null"
+          }
+        ]
+      },
+      "area_percent": {
+        "anyOf": [
+          {
+            "type": "number"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "title": "Area Percent"
+      },
+      "cell_m": {
+        "title": "Cell M",
+        "type": "number"
+      },
+      "drones": {
+        "items": {
+          "$ref": "#/$defs/DroneCoverage"
+        },
+        "title": "Drones",
+        "type": "array"
+      }
+    },
+    "required": [
+      "drones",
+      "area_percent",
+      "area",
+      "cell_m"
+    ],
+    "title": "CoverageSummary",
+    "type": "object"
+  },
   "Detection": {
     "additionalProperties": false,
     "description": "One person box in frame pixels.",
@@ -684,6 +881,70 @@ export const SCHEMAS = {
       "message"
     ],
     "title": "EventOut",
+    "type": "object"
+  },
+  "Footprint": {
+    "additionalProperties": false,
+    "description": "The ground one processed frame searched: a polygon of (north, east) metres of home, and the\nsame corners as (lat, lon) degrees when home is known on the globe.",
+    "properties": {
+      "capture_time": {
+        "title": "Capture Time",
+        "type": "number"
+      },
+      "frame_id": {
+        "title": "Frame Id",
+        "type": "integer"
+      },
+      "polygon_deg": {
+        "anyOf": [
+          {
+            "items": {
+              "maxItems": 2,
+              "minItems": 2,
+              "prefixItems": [
+                {
+                  "type": "number"
+                },
+                {
+                  "type": "number"
+                }
+              ],
+              "type": "array"
+            },
+            "type": "array"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "default": null,
+        "title": "Polygon Deg"
+      },
+      "polygon_ne_m": {
+        "items": {
+          "maxItems": 2,
+          "minItems": 2,
+          "prefixItems": [
+            {
+              "type": "number"
+            },
+            {
+              "type": "number"
+            }
+          ],
+          "type": "array"
+        },
+        "minItems": 3,
+        "title": "Polygon Ne M",
+        "type": "array"
+      }
+    },
+    "required": [
+      "frame_id",
+      "capture_time",
+      "polygon_ne_m"
+    ],
+    "title": "Footprint",
     "type": "object"
   },
   "FrameMeta": {
@@ -1179,6 +1440,74 @@ export const SCHEMAS = {
       "yaw_rad"
     ],
     "title": "Pose",
+    "type": "object"
+  },
+  "SearchAreaOut": {
+    "additionalProperties": false,
+    "properties": {
+      "area_m2": {
+        "description": "the polygon's area",
+        "title": "Area M2",
+        "type": "number"
+      },
+      "frame": {
+        "default": "wgs84",
+        "enum": [
+          "wgs84",
+          "local"
+        ],
+        "title": "Frame",
+        "type": "string"
+      },
+      "name": {
+        "default": "",
+        "maxLength": 128,
+        "title": "Name",
+        "type": "string"
+      },
+      "polygon": {
+        "items": {
+          "maxItems": 2,
+          "minItems": 2,
+          "prefixItems": [
+            {
+              "type": "number"
+            },
+            {
+              "type": "number"
+            }
+          ],
+          "type": "array"
+        },
+        "maxItems": 1000,
+        "minItems": 3,
+        "title": "Polygon",
+        "type": "array"
+      },
+      "updated_at": {
+        "format": "date-time",
+        "title": "Updated At",
+        "type": "string"
+      },
+      "updated_by": {
+        "anyOf": [
+          {
+            "type": "string"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "title": "Updated By"
+      }
+    },
+    "required": [
+      "polygon",
+      "area_m2",
+      "updated_by",
+      "updated_at"
+    ],
+    "title": "SearchAreaOut",
     "type": "object"
   },
   "SessionInfo": {
