@@ -116,3 +116,23 @@ def test_export_matches_the_pytorch_model(tmp_path: Path) -> None:
     enc, logits = sess.run(["box_encodings", "class_logits"], {"image": x})
     np.testing.assert_allclose(enc, tb.numpy(), atol=1e-3)
     np.testing.assert_allclose(logits, tc.numpy(), atol=1e-3)
+
+
+@pytest.mark.skipif(not STOCK.is_file(), reason="stock SSD not found")
+def test_a_seeded_run_repeats_exactly(tmp_path: Path) -> None:
+    from drone_agent.training.train import train_model
+
+    cfg = TrainConfig(
+        data=tmp_path,
+        out_dir=tmp_path,
+        stock_model=STOCK,
+        steps=2,
+        batch=2,
+        augment=small_augment(),
+        log_every=0,
+    )
+    a = train_model(cfg, synthetic_set())
+    b = train_model(cfg, synthetic_set())
+    assert a[1] == b[1]
+    for pa, pb in zip(a[0].parameters(), b[0].parameters(), strict=True):
+        assert torch.equal(pa, pb)
