@@ -17,6 +17,7 @@ import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
+from sqlalchemy.exc import InterfaceError, OperationalError
 
 from backend.auth.deps import origin_allowed
 from backend.db import transaction
@@ -30,6 +31,8 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 MAX_BATCH = 200
+RETRY_MIN_S = 0.2
+RETRY_MAX_S = 5.0
 QUEUE_LIMIT = 1000
 
 Durable = protocol.Sighting | protocol.SightingUpdate
@@ -152,7 +155,7 @@ async def _write(
             item = queue.get_nowait()
         if not batch and not snapshots:
             continue
-        changed, attached = await asyncio.to_thread(_store, station, batch, snapshots)
+        changed, attached = await _store_retrying(station, batch, snapshots)
         station.agent_counters.sightings += len(batch)
         if batch:
             ack = protocol.Ack(sighting_ids=list(dict.fromkeys(s.sighting_id for s in batch)))
@@ -162,6 +165,22 @@ async def _write(
             station.hub.publish_json({"type": "sighting", "data": out.model_dump(mode="json")})
         for sighting_id in attached:
             log.debug("snapshot stored for sighting %s", sighting_id)
+
+
+async def _store_retrying(
+    station: GroundStation, batch: list[Durable], snapshots: list[tuple[str, bytes]]
+) -> tuple[list[SightingOut], list[str]]:
+    """While the database is unreachable, ingest pauses and retries (the queue fills, reading stops,
+    the agent keeps its unacknowledged sightings); nothing is acknowledged before it is stored."""
+    delay = RETRY_MIN_S
+    while True:
+        try:
+            return await asyncio.to_thread(_store, station, batch, snapshots)
+        except (OperationalError, InterfaceError) as e:
+            station.database_ok = False
+            log.warning("database unreachable (%s); retrying in %.1f s", type(e.orig or e).__name__, delay)
+            await asyncio.sleep(delay)
+            delay = min(RETRY_MAX_S, delay * 2)
 
 
 def _store(

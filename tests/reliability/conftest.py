@@ -279,7 +279,9 @@ class LiveClient:
         try:
             for raw in self.ws:
                 if isinstance(raw, str):
-                    self.messages.append(json.loads(raw))
+                    message = json.loads(raw)
+                    message["_t"] = time.monotonic()  # when it arrived, for latencies
+                    self.messages.append(message)
         except ConnectionClosed:
             pass
         finally:
