@@ -1,0 +1,117 @@
+"""Property-based tests of the parsers and validators that face the outside: the agent's binary
+stream header, the Redis bridge's envelope, parameter validation, and the settings' bounds."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import struct
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from backend.live import redis_bridge
+from backend.settings import GcsSettings
+from drone_agent import protocol
+from drone_agent.link.params import PARAMETERS, ParamStore
+
+FAST = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FAST
+@given(st.binary(max_size=2048))
+def test_unpack_binary_raises_only_value_errors(data: bytes) -> None:
+    try:
+        header, _jpeg = protocol.unpack_binary(data)
+    except (ValueError, ValidationError):  # ValidationError is a ValueError too; named for clarity
+        return
+    assert isinstance(header, protocol.FrameMeta | protocol.SightingSnapshot)
+
+
+@FAST
+@given(st.binary(max_size=512), st.binary(max_size=512))
+def test_unpack_binary_with_a_plausible_length_prefix(header: bytes, tail: bytes) -> None:
+    data = struct.pack(">I", len(header)) + header + tail
+    with contextlib.suppress(ValueError):
+        protocol.unpack_binary(data)
+
+
+@FAST
+@given(
+    st.text(alphabet="abcdefghijklmnopqrstuvwxyz0123456789", min_size=8, max_size=64),
+    st.binary(max_size=1024),
+)
+def test_pack_unpack_round_trip(sighting_id: str, jpeg: bytes) -> None:
+    header = protocol.SightingSnapshot(sighting_id=sighting_id)
+    got, got_jpeg = protocol.unpack_binary(protocol.pack_binary(header, jpeg))
+    assert got == header and got_jpeg == jpeg
+
+
+@FAST
+@given(
+    st.from_regex(r"[A-Za-z0-9]{1,12}", fullmatch=True),
+    st.one_of(st.binary(max_size=256), st.text(max_size=256)),
+    st.one_of(st.none(), st.from_regex(r"[a-z:0-9]{1,20}", fullmatch=True)),
+)
+def test_redis_envelope_round_trip(instance: str, message: bytes | str, key: str | None) -> None:
+    got = redis_bridge.decode(redis_bridge.encode(instance, message, key))
+    assert got == (instance, message, key)
+
+
+@FAST
+@given(st.binary(max_size=512))
+def test_redis_envelope_rejects_garbage_with_value_error(data: bytes) -> None:
+    with contextlib.suppress(ValueError, UnicodeDecodeError):
+        redis_bridge.decode(data)
+
+
+@FAST
+@given(st.sampled_from(PARAMETERS), st.floats(allow_nan=True, allow_infinity=True))
+def test_param_validation_accepts_exactly_the_finite_in_range_values(
+    definition: object, value: float
+) -> None:
+    from drone_agent.link.params import ParamDef, ParamType
+
+    assert isinstance(definition, ParamDef)
+    reason = definition.check(value)
+    ok = (
+        math.isfinite(value)
+        and definition.minimum <= value <= definition.maximum
+        and (definition.type is not ParamType.INT or value == int(value))
+    )
+    assert (reason is None) == ok, (definition.id, value, reason)
+    store = ParamStore(None)
+    before = store.get(definition.id)
+    assert (store.set(definition.id, value) is None) == ok
+    assert store.get(definition.id) == (float(value) if ok else before)
+
+
+@FAST
+@given(st.text(max_size=20))
+def test_unknown_parameters_are_refused(name: str) -> None:
+    from drone_agent.link.params import BY_ID
+
+    if name not in BY_ID:
+        assert ParamStore(None).set(name, 1.0) is not None
+
+
+@FAST
+@given(
+    st.integers(min_value=-(2**31), max_value=2**31),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+def test_settings_bounds_hold(port: int, link_timeout_s: float) -> None:
+    try:
+        s = GcsSettings.model_validate({"port": port, "link_timeout_s": link_timeout_s, "data_dir": "unused"})
+    except ValidationError:
+        assert not (1 <= port <= 65535 and 0 < link_timeout_s <= 60)
+        return
+    assert 1 <= s.port <= 65535 and 0 < s.link_timeout_s <= 60
+
+
+@pytest.mark.parametrize("bad", ["has space", "semi;colon", "x" * 65, ""])
+def test_instance_id_is_a_plain_name(bad: str) -> None:
+    with pytest.raises(ValidationError):
+        GcsSettings.model_validate({"instance_id": bad, "data_dir": "unused"})
