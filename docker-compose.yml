@@ -1,5 +1,20 @@
-# Production-like setup on one host: PostgreSQL, the ground station and one simulated drone.
+# Production-like setup on one host: PostgreSQL, Redis, two ground station replicas behind nginx,
+# and two simulated drones.
 #   docker compose up --build        then open http://localhost:8000
+# Each drone's MAVLink goes to one replica (its ingest instance); to split one radio link between
+# several consumers use mavlink-router (see docs/RELIABILITY.md). Live events reach the browsers of
+# both replicas through Redis; both share the one database.
+x-gcs-env: &gcs-env
+  SEARCHLIGHT_DATABASE_URL: postgresql+psycopg://searchlight:searchlight@postgres:5432/searchlight
+  SEARCHLIGHT_REDIS_URL: redis://redis:6379/0
+  SEARCHLIGHT_MAP_ENABLED: "false"
+
+x-gcs-health: &gcs-health
+  test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=2)"]
+  interval: 3s
+  timeout: 3s
+  retries: 40
+
 services:
   postgres:
     image: postgres:16
@@ -15,26 +30,73 @@ services:
       timeout: 3s
       retries: 30
 
-  gcs:
+  redis:
+    image: redis:7
+    command: ["redis-server", "--save", "", "--appendonly", "no"]
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 2s
+      timeout: 3s
+      retries: 30
+
+  gcs-1:
     build: .
     command: ["gcs", "--host", "0.0.0.0", "--port", "8000", "--data-dir", "/data", "--mavlink", "udpin:0.0.0.0:14550"]
     environment:
-      SEARCHLIGHT_DATABASE_URL: postgresql+psycopg://searchlight:searchlight@postgres:5432/searchlight
+      <<: *gcs-env
+      SEARCHLIGHT_INSTANCE_ID: gcs-1
     ports:
-      - "8000:8000"
       - "14550:14550/udp"
     volumes:
-      - gcsdata:/data
+      - gcs1data:/data
+    healthcheck: *gcs-health
     depends_on:
       postgres:
         condition: service_healthy
+      redis:
+        condition: service_healthy
 
-  sim-agent:
+  gcs-2:
     build: .
-    command: ["agent", "--sim", "--mavlink", "udpout:gcs:14550", "--gcs", "http://gcs:8000"]
+    command: ["gcs", "--host", "0.0.0.0", "--port", "8000", "--data-dir", "/data", "--mavlink", "udpin:0.0.0.0:14550"]
+    environment:
+      <<: *gcs-env
+      SEARCHLIGHT_INSTANCE_ID: gcs-2
+    ports:
+      - "14551:14550/udp"
+    volumes:
+      - gcs2data:/data
+    healthcheck: *gcs-health
     depends_on:
-      - gcs
+      # After the first replica has migrated the database: migrations run once, not concurrently.
+      gcs-1:
+        condition: service_healthy
+
+  proxy:
+    image: nginx:1.27
+    volumes:
+      - ./deploy/nginx.conf:/etc/nginx/nginx.conf:ro
+    ports:
+      - "8000:8000"
+    depends_on:
+      gcs-1:
+        condition: service_healthy
+      gcs-2:
+        condition: service_healthy
+
+  sim-agent-1:
+    build: .
+    command: ["agent", "--sim", "--system-id", "1", "--mavlink", "udpout:gcs-1:14550", "--gcs", "http://proxy:8000"]
+    depends_on:
+      - proxy
+
+  sim-agent-2:
+    build: .
+    command: ["agent", "--sim", "--system-id", "2", "--mavlink", "udpout:gcs-2:14550", "--gcs", "http://proxy:8000"]
+    depends_on:
+      - proxy
 
 volumes:
   pgdata:
-  gcsdata:
+  gcs1data:
+  gcs2data:

@@ -40,3 +40,21 @@ def test_dockerfile_copies_what_exists() -> None:
     for source in re.findall(r"^COPY (.+) \S+$", dockerfile, flags=re.MULTILINE):
         for path in source.split():
             assert (REPO_ROOT / path).exists(), path
+
+
+def test_two_replicas_share_postgres_and_redis_behind_the_proxy() -> None:
+    replicas = [svc for svc in BUILT.values() if svc["command"][0] == "gcs"]
+    assert len(replicas) == 2
+    for svc in replicas:
+        env = svc["environment"]
+        assert "@postgres:" in env["SEARCHLIGHT_DATABASE_URL"]
+        assert env["SEARCHLIGHT_REDIS_URL"].startswith("redis://redis:")
+    assert len({svc["environment"]["SEARCHLIGHT_INSTANCE_ID"] for svc in replicas}) == 2
+    assert "redis" in COMPOSE["services"]
+    proxy = COMPOSE["services"]["proxy"]
+    config_path = proxy["volumes"][0].split(":")[0]
+    config = (REPO_ROOT / config_path).read_text()
+    gcs_names = [name for name, svc in BUILT.items() if svc["command"][0] == "gcs"]
+    for name in gcs_names:
+        assert f"server {name}:8000" in config
+    assert "Upgrade $http_upgrade" in config  # WebSockets pass through
