@@ -11,8 +11,8 @@ from collections.abc import Sequence
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
-    # Linux only: if the parent is killed (even with SIGKILL), the child gets SIGTERM.
+def die_with_parent() -> None:
+    """Linux: when the parent dies (even by SIGKILL), this process gets SIGTERM. Elsewhere: nothing."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -21,7 +21,7 @@ def _die_with_parent() -> None:
 
 
 def spawn_child(args: Sequence[str]) -> subprocess.Popen[bytes]:
-    preexec = _die_with_parent if sys.platform.startswith("linux") else None
+    preexec = die_with_parent if sys.platform.startswith("linux") else None
     return subprocess.Popen(list(args), preexec_fn=preexec)
 
 

@@ -271,8 +271,17 @@ def _vision_main(
     new_result: EventType,
     status: Any,
 ) -> None:
-    """The vision process: three named stage threads, stopped by ``stop``, in reverse order."""
+    """The vision process: three named stage threads, stopped by ``stop``, in reverse order.
+
+    It never outlives the agent: when the agent dies (even by SIGKILL) this process is re-parented,
+    notices within half a second and stops, so a restarted agent finds no orphan holding the camera
+    and a core. (Polling, not PR_SET_PDEATHSIG: that fires when the *thread* that started us exits.)
+    """
+    import os
+
     import cv2
+
+    parent = os.getppid()
 
     from drone_agent.vision.annotate import annotate, encode_jpeg
     from drone_agent.vision.detectors import create
@@ -368,7 +377,7 @@ def _vision_main(
         t.start()
     status.put(("ready", None))
     while not stop.wait(0.5):
-        if not any(t.is_alive() for t in threads):
+        if not any(t.is_alive() for t in threads) or os.getppid() != parent:
             break
     stop.set()
     for t in reversed(threads):
