@@ -140,17 +140,17 @@ class DemoPilot:
         self._arming: Future[tuple[bool, str]] | None = None
 
     def step(self, now_s: float) -> None:
+        # The arming answer first: by the time it is read the snapshot may already say "armed".
+        if self._arming is not None and self._arming.done():
+            ok, _reason = self._arming.result()
+            self._arming = None
+            if ok:
+                self.started = now_s
+                self.flight.set_setpoints(altitude_m=self.HOVER_M)
         state = self.flight.snapshot()
         if not state.armed:
-            if self._arming is not None and self._arming.done():
-                ok, _reason = self._arming.result()
-                self._arming = None
-                if ok:
-                    self.started = now_s
-                    self.flight.set_setpoints(altitude_m=self.HOVER_M)
-            elif (
-                self._arming is None and state.mode != FlightMode.CALIBRATING and state.health.gyro_calibrated
-            ):
+            self.started = None
+            if self._arming is None and state.mode != FlightMode.CALIBRATING and state.health.gyro_calibrated:
                 self._arming = self.flight.call_soon(self.flight.request_arm)
             return
         if self.started is None:
