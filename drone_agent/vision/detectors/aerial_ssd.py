@@ -27,6 +27,7 @@ from drone_agent.vision.detectors.base import (
     models_dir,
 )
 from drone_agent.vision.detectors.nms import nms
+from drone_agent.vision.detectors.onnx_ssd import onnx_session
 from drone_agent.vision.detectors.ssd import decode_boxes, sigmoid
 
 MANIFEST = "ssdlite_aerial.json"
@@ -110,7 +111,6 @@ def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, 
 class AerialSsdDetector(Detector):
     def __init__(self, cfg: AerialConfig, name: str = "ssdlite-aerial") -> None:
         super().__init__()
-        import onnxruntime as ort
 
         manifest_path = Path(cfg.manifest_path) if cfg.manifest_path else models_dir() / MANIFEST
         self.manifest = load_manifest(manifest_path)
@@ -139,18 +139,7 @@ class AerialSsdDetector(Detector):
         self.threads = cfg.threads
         self.runtime = f"onnxruntime-{cfg.variant}"
         self._anchors: dict[tuple[int, int], npt.NDArray[np.float32]] = {}
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = cfg.threads
-        so.inter_op_num_threads = 1
-        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        so.log_severity_level = 3
-        # No busy-waiting: on the Pi these cores are shared with the flight loop.
-        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        try:
-            self.session = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
-        except Exception as e:  # onnxruntime raises its own untyped errors for bad files
-            raise StartupError(f"model file cannot be loaded: {path}: {str(e).splitlines()[0]}") from e
+        self.session = onnx_session(path, cfg.threads)
         self._input = self.session.get_inputs()[0].name
         if cfg.warm_up:
             self.warm_up((720, 1280))

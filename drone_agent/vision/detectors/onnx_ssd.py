@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,24 +13,29 @@ from drone_agent.errors import StartupError
 from drone_agent.vision.detectors.ssd_common import SsdDetector, SsdliteConfig, SsdModelInfo, resolve_model
 
 
+def onnx_session(path: Path, threads: int) -> ort.InferenceSession:
+    """A CPU session for a detector model; a file onnxruntime cannot load is a StartupError naming it."""
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.log_severity_level = 3
+    # No busy-waiting between runs: on the Pi these cores are shared with the flight loop, and a
+    # spinning pool thread would take time from it (and from the other stages of the pipeline).
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    try:
+        return ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+    except Exception as e:  # onnxruntime raises its own untyped errors for bad files
+        raise StartupError(f"model file cannot be loaded: {path}: {str(e).splitlines()[0]}") from e
+
+
 class OnnxSsdDetector(SsdDetector):
     runtime = "onnxruntime"
 
     def __init__(self, cfg: SsdliteConfig, info: SsdModelInfo, name: str) -> None:
         super().__init__(cfg, info, name)
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = cfg.threads
-        so.inter_op_num_threads = 1
-        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        so.log_severity_level = 3
-        # No busy-waiting between runs: on the Pi these cores are shared with the flight loop, and a
-        # spinning pool thread would take time from it (and from the other stages of the pipeline).
-        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        try:
-            self.session = ort.InferenceSession(str(info.path), so, providers=["CPUExecutionProvider"])
-        except Exception as e:  # onnxruntime raises its own untyped errors for bad files
-            raise StartupError(f"model file cannot be loaded: {info.path}: {str(e).splitlines()[0]}") from e
+        self.session = onnx_session(info.path, cfg.threads)
         self.runtime = f"onnxruntime-{cfg.variant}"
         self._input = self.session.get_inputs()[0].name
         if cfg.warm_up:
