@@ -12,8 +12,10 @@ sequence lock: the writer never waits for the reader, and a reader never sees a 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
+import os
 import resource
 import threading
 import time
@@ -262,6 +264,22 @@ class _Detected:
     detect_ms: float
 
 
+def _exit_when_orphaned(parent_pid: int, shm_name: str) -> None:
+    """Leave at once when the agent is gone, even killed by SIGKILL.
+
+    Its own thread and ``os._exit``: an agent killed while holding the lock inside ``stop`` or
+    ``new_result`` (multiprocessing Events) leaves every thread that touches them blocked forever, so
+    an orderly shutdown could never finish. Polling, not PR_SET_PDEATHSIG, which fires when the
+    *thread* that started this process exits.
+    """
+    while os.getppid() == parent_pid:
+        time.sleep(0.5)
+    log.warning("vision: the agent is gone; exiting")
+    with contextlib.suppress(OSError):
+        shared_memory.SharedMemory(name=shm_name).unlink()  # nobody is left to remove the result area
+    os._exit(0)
+
+
 def _vision_main(
     source: FrameSource,
     cfg: PipelineConfig,
@@ -273,15 +291,13 @@ def _vision_main(
 ) -> None:
     """The vision process: three named stage threads, stopped by ``stop``, in reverse order.
 
-    It never outlives the agent: when the agent dies (even by SIGKILL) this process is re-parented,
-    notices within half a second and stops, so a restarted agent finds no orphan holding the camera
-    and a core. (Polling, not PR_SET_PDEATHSIG: that fires when the *thread* that started us exits.)
+    It never outlives the agent: see :func:`_exit_when_orphaned`.
     """
-    import os
-
     import cv2
 
-    parent = os.getppid()
+    threading.Thread(
+        target=_exit_when_orphaned, args=(os.getppid(), shm_name), name="vision-orphan-watch", daemon=True
+    ).start()
 
     from drone_agent.vision.annotate import annotate, encode_jpeg
     from drone_agent.vision.detectors import create
@@ -377,7 +393,7 @@ def _vision_main(
         t.start()
     status.put(("ready", None))
     while not stop.wait(0.5):
-        if not any(t.is_alive() for t in threads) or os.getppid() != parent:
+        if not any(t.is_alive() for t in threads):
             break
     stop.set()
     for t in reversed(threads):

@@ -19,7 +19,11 @@ from drone_agent.vision.pipeline import PipelineConfig, VisionPipeline
 pipe = VisionPipeline(RenderSource(SyntheticScene(), fps=5.0), PipelineConfig(detector="ssdlite"))
 pipe.start()
 print("started", flush=True)
-time.sleep(120)
+seen = 0
+while True:  # keep reading results, as the agent does, so the kill can land mid-read
+    result = pipe.wait_result(newer_than=seen, timeout_s=0.05)
+    if result is not None:
+        seen = result.seq
 """
 
 
