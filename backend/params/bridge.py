@@ -229,19 +229,22 @@ class ParamBridge:
     async def _reason(self, drone_id: int, since: float, fallback: str, mentions: str | None = None) -> str:
         """The STATUSTEXT that explains a refusal: one already received, or one that follows soon.
 
-        Flight events share the STATUSTEXT stream, so a text naming the parameter wins over the latest.
+        Flight events share the STATUSTEXT stream, so with ``mentions`` only a text naming it will do
+        (an unrelated event is no reason); without, the latest text since the request.
         """
-        found = self._statustext_since(drone_id, since, mentions)
-        if found is None:
-            await self._wait(drone_id, lambda e: e[0] == "statustext", REASON_GRACE_S)
+        deadline = time.monotonic() + REASON_GRACE_S
+        while True:
             found = self._statustext_since(drone_id, since, mentions)
-        return found or fallback
+            remaining = deadline - time.monotonic()
+            if found is not None or remaining <= 0:
+                return found or fallback
+            await self._wait(drone_id, lambda e: e[0] == "statustext", remaining)
 
     def _statustext_since(self, drone_id: int, since: float, mentions: str | None) -> str | None:
         with self._lock:
             texts = [t for (at, _sev, t) in self._drone(drone_id).statustexts if at >= since - 0.05]
         if mentions is not None:
-            texts = [t for t in texts if mentions in t] or texts
+            texts = [t for t in texts if mentions in t]
         return texts[-1] if texts else None
 
     async def _wait(

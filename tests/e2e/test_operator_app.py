@@ -63,8 +63,16 @@ def test_sighting_listed_within_2s_reviewed_and_exported(
     banner.wait_for(state="visible", timeout=TIMEOUT_MS)
     before = int(banner.get_attribute("data-count") or "0")
     assert before >= 1
+    oldest = banner.get_attribute("data-oldest")
+    assert oldest
     page.locator(".alert-ack").click()
-    assert int(page.evaluate("Number(document.querySelector('sl-alert-banner').dataset.count)")) < before
+    # Acknowledging clears every pending alert; sightings that arrive after the click raise new ones.
+    page.wait_for_function(
+        """(oldest) => { const b = document.querySelector('sl-alert-banner');
+                         return b.hidden || b.dataset.oldest !== oldest; }""",
+        arg=oldest,
+        timeout=TIMEOUT_MS,
+    )
 
     # New sightings keep arriving at the top: hold on to one row by its id.
     sighting_id = page.locator(".sighting-rows li").first.get_attribute("data-id")

@@ -31,6 +31,7 @@ export class AlertBanner extends HTMLElement {
     this.#alerts = alerts;
     this.hidden = alerts.length === 0;
     this.dataset.count = String(alerts.length);
+    this.dataset.oldest = alerts[0]?.id ?? "";
     if (alerts.length) {
       const last = alerts.at(-1);
       const more = alerts.length > 1 ? ` (+${alerts.length - 1} more)` : "";
