@@ -404,3 +404,5 @@ store.addEventListener("store:change", render);
 setInterval(render, 250);
 
 loadSession();
+// Every handler is attached: forms may be used (tests wait for this before typing).
+document.documentElement.dataset.ready = "true";

@@ -179,10 +179,12 @@ def shots(tmp_path_factory: pytest.TempPathFactory) -> Shots:
 
 def login(page: Any, url: str, user: str) -> None:
     page.goto(f"{url}/#live")
+    # Fill the form only once the app's modules have run: a submit before that is a plain page reload.
+    page.wait_for_function("document.documentElement.dataset.ready === 'true'", timeout=20_000)
     page.locator("sl-login-form input[name=username]").fill(user)
     page.locator("sl-login-form input[name=password]").fill(USERS[user][1])
     page.locator("sl-login-form button[type=submit]").click()
-    page.locator("#who").filter(has_text=f"{user} ({USERS[user][0]})").wait_for(timeout=10_000)
+    page.locator("#who").filter(has_text=f"{user} ({USERS[user][0]})").wait_for(timeout=20_000)
 
 
 @pytest.fixture(scope="module")
