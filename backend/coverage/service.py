@@ -229,12 +229,16 @@ class CoverageService:
         )
 
     def geojson(self, drone: int | None = None, flight: int | None = None) -> dict[str, Any]:
-        """One feature per drone and flight: the covered cells merged into rectangles."""
+        """One feature per drone and flight that searched anything: the covered cells merged into
+        rectangles. A flight with no footprint yet (still on the ground) has no feature: an empty
+        MultiPolygon is valid GeoJSON but some GIS tools refuse it."""
         features: list[Any] = []
         with self._lock:
             tracks = self._selected(drone, flight)
             parts = [(t, t.grid.covered_rectangles()) for t in tracks]
         for t, rects in parts:
+            if not rects:
+                continue
             props = {"drone": t.drone_id, "flight_id": t.flight_id, "frames": t.frames, "cell_m": self.cell_m}
             features += to_geojson(rects, t.ltp, props)["features"]
         return {"type": "FeatureCollection", "features": features}

@@ -84,7 +84,7 @@ def test_agent_mission_reports_a_located_sighting_and_the_searched_area(
     doc = json.loads(geo.text)
     assert doc["type"] == "FeatureCollection" and doc["features"]
     polys = [f["geometry"]["coordinates"] for f in doc["features"] if f["properties"]["frame"] == "wgs84"]
-    assert any(polys), doc
+    assert polys and all(polys), doc  # a flight with nothing searched has no (empty) feature
     lon, lat = polys[0][0][0][0]
     assert abs(lat - HOME[0]) < 0.01 and abs(lon - HOME[1]) < 0.01
     summary = httpx.get(f"{gcs.url}/api/coverage", timeout=10).json()

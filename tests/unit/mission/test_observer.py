@@ -73,6 +73,11 @@ def test_coverage_counts_footprints_against_a_search_area_on_the_globe() -> None
     assert summary.area_percent == pytest.approx(50.0, abs=6.0)
     (drone,) = summary.drones
     assert drone.flight_id == 7 and drone.covered_m2 == pytest.approx(50.0, abs=6.0)
+    # A flight that has searched nothing yet (its footprint fell outside the grid) has no feature.
+    far = protocol.Footprint(frame_id=2, capture_time=1, polygon_ne_m=[(900, 0), (900, 5), (905, 5)])
+    service.add(protocol.Coverage(drone_id=1, home=home, footprints=[far]), flight_id=8)
     doc = service.geojson()
-    assert doc["features"][0]["properties"]["frame"] == "wgs84"
+    (feature,) = doc["features"]
+    assert feature["properties"]["frame"] == "wgs84" and feature["properties"]["flight_id"] == 7
+    assert feature["geometry"]["coordinates"]
     assert "<Polygon>" in service.kml()
