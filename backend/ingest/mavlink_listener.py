@@ -2,13 +2,15 @@
 
 The ground station identifies itself as a GCS with system id 254, so QGroundControl (255) can share
 the link, and sends each drone a heartbeat at 1 Hz (drones use it for their link-loss failsafe). A
-malformed packet is counted and dropped; nothing a drone sends can stop the listener.
+malformed packet is counted and dropped; nothing a drone sends can stop the listener. Each datagram
+is parsed on its own (UDP keeps datagrams whole; senders put whole packets in each).
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -57,20 +59,29 @@ class MavlinkListener:
         except OSError as e:
             raise StartupError(f"cannot listen for MAVLink on {self.connection}: {e.strerror or e}") from e
         self._conn.mav.robust_parsing = True
-        self._last_address: tuple[str, int] | None = None
-        self._conn.recv = self._recv
 
-    def _recv(self, n: int | None = None) -> bytes:
-        """pymavlink's UDP server keeps a set of clients but not who sent the last datagram; we need it
-        to answer each drone at its own address. (Senders put one message in each datagram.)"""
+    def _datagram(self, timeout_s: float) -> tuple[bytes, tuple[str, int]] | None:
+        """The next datagram and who sent it (pymavlink's UDP server does not keep the sender of
+        the last datagram; we need it to answer each drone at its own address)."""
+        port = self._conn.port
+        if not select.select([port], [], [], timeout_s)[0]:
+            return None
         try:
-            data, address = self._conn.port.recvfrom(65535)
-        except BlockingIOError:
-            return b""
-        except ConnectionRefusedError:
-            return b""
-        self._last_address = address
-        return bytes(data)
+            data, address = port.recvfrom(65535)
+        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+            return None
+        return bytes(data), address
+
+    def _parse(self, data: bytes) -> list[Any]:
+        """Every message in one datagram. Each datagram gets a fresh parser: the tail of a truncated
+        packet from one sender must never join the next datagram, perhaps another drone's, and
+        make its message look as if it came from the wrong address."""
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        messages = parser.parse_buffer(data) or []
+        if parser.buf_len() > 0:
+            self.counters.malformed += 1  # a packet cut short at the end of the datagram
+        return messages
 
     @property
     def mav(self) -> Any:
@@ -121,21 +132,23 @@ class MavlinkListener:
                 self._heartbeat_all()
                 next_heartbeat += HEARTBEAT_INTERVAL_S
             try:
-                msg = self._conn.recv_match(blocking=True, timeout=0.1)
+                received = self._datagram(0.1)
+                messages = self._parse(received[0]) if received is not None else []
             except Exception:  # a hostile packet must never end ingest
                 self.counters.malformed += 1
-                log.debug("malformed MAVLink packet dropped", exc_info=True)
+                log.debug("malformed MAVLink datagram dropped", exc_info=True)
                 continue
-            if msg is None:
-                continue
-            if msg.get_type() == "BAD_DATA":
-                self.counters.malformed += 1
-                continue
-            self.counters.received += 1
-            address = self._last_address
-            if address is not None and msg.get_srcSystem() != GCS_SYSTEM_ID:
-                self._addresses[msg.get_srcSystem()] = address
-            try:
-                self.on_message(msg)
-            except Exception:
-                log.exception("handling %s failed", msg.get_type())
+            for msg in messages:
+                self._handle(msg, received[1] if received is not None else None)
+
+    def _handle(self, msg: Any, address: tuple[str, int] | None) -> None:
+        if msg.get_type() == "BAD_DATA":
+            self.counters.malformed += 1
+            return
+        self.counters.received += 1
+        if address is not None and msg.get_srcSystem() != GCS_SYSTEM_ID:
+            self._addresses[msg.get_srcSystem()] = address
+        try:
+            self.on_message(msg)
+        except Exception:
+            log.exception("handling %s failed", msg.get_type())

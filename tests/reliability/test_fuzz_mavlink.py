@@ -93,6 +93,34 @@ def test_ground_station_listener_survives_hostile_packets(tmp_path: Path) -> Non
         station.engine.dispose()
 
 
+def test_a_truncated_datagram_never_joins_the_next_one(tmp_path: Path) -> None:
+    """One drone's packet cut short, then another drone's whole datagram (two packets) from
+    another address: both of the second drone's messages are read, credited to its address."""
+    settings = make_settings(tmp_path, map_enabled=False)
+    station = GroundStation(settings)
+    station.open()
+    station.listener.start()
+    port = int(settings.mavlink.rsplit(":", 1)[1])
+    try:
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as first,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as second,
+        ):
+            second.bind(("127.0.0.1", 0))
+            first.sendto(_heartbeat(31)[:9], ("127.0.0.1", port))
+            until(lambda: station.listener.counters.malformed == 1, 10, "truncated packet not counted")
+            mav = mavlink.MAVLink(None, srcSystem=32, srcComponent=1)
+            attitude = mav.attitude_encode(1, 0.1, 0.2, 0.3, 0, 0, 0).pack(mav)
+            second.sendto(_heartbeat(32) + attitude, ("127.0.0.1", port))
+            until(lambda: station.listener.counters.received == 2, 10, "both messages not read")
+            assert station.listener._addresses == {32: second.getsockname()}
+            assert station.registry.live(31) is None and station.registry.live(32) is not None
+    finally:
+        station.listener.stop()
+        station.recorder.close_all("shutdown")
+        station.engine.dispose()
+
+
 def test_agent_endpoint_survives_hostile_packets_and_keeps_its_loop_rate(
     processes: ProcessGroup, tmp_path: Path
 ) -> None:
