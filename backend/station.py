@@ -49,6 +49,8 @@ LINK_CHECK_INTERVAL_S = 0.25
 HEALTH_INTERVAL_S = 1.0
 HEALTH_TIMEOUT_S = 5.0
 PRUNE_INTERVAL_S = 3600.0
+# An open flight without a sample for this long is nobody's: its instance crashed or was stopped.
+UNFINISHED_IDLE_S = 60.0
 
 
 class GroundStation:
@@ -114,7 +116,8 @@ class GroundStation:
         if migrate:
             db.migrate(self.engine)
         with db.transaction(self.sessions) as session:
-            closed = flights_service.close_unfinished(session, "restart")
+            idle_s = max(UNFINISHED_IDLE_S, 3 * self.settings.telemetry_sample_interval_s)
+            closed = flights_service.close_unfinished(session, "restart", idle_s)
             pruned = flights_service.prune_telemetry(session, self.settings.telemetry_retention_days)
         if closed or pruned:
             log.info("closed %d unfinished flights, pruned %d old telemetry samples", closed, pruned)

@@ -14,6 +14,10 @@ from backend.models.base import utcnow
 
 
 def open_flight(session: Session, drone_id: int, started_at: datetime) -> Flight:
+    """A new flight; one this drone left open (its ground station restarted mid-flight) ends where
+    its last sample does: a drone is in one flight at a time."""
+    for left in session.scalars(select(Flight).where(Flight.drone_id == drone_id, Flight.ended_at.is_(None))):
+        _end_at_last_sample(session, left, "restart")
     flight = Flight(drone_id=drone_id, started_at=started_at)
     session.add(flight)
     session.flush()
@@ -29,16 +33,28 @@ def close_flight(session: Session, flight_id: int, ended_at: datetime, reason: s
     return flight
 
 
-def close_unfinished(session: Session, reason: str) -> int:
-    """Flights left open by a crash or restart end where their last sample does."""
-    flights = list(session.scalars(select(Flight).where(Flight.ended_at.is_(None))))
-    for flight in flights:
-        last = session.scalar(
-            select(func.max(TelemetrySample.time)).where(TelemetrySample.flight_id == flight.id)
-        )
-        flight.ended_at = last or flight.started_at
-        flight.end_reason = reason
-    return len(flights)
+def close_unfinished(session: Session, reason: str, idle_s: float, now: datetime | None = None) -> int:
+    """Flights left open by a crash or restart end where their last sample does. Only those idle
+    for ``idle_s``: behind several instances, another one may be recording a flight right now
+    (it writes a sample every few seconds), and starting this one must not end it."""
+    cutoff = (now or utcnow()) - timedelta(seconds=idle_s)
+    closed = 0
+    for flight in list(session.scalars(select(Flight).where(Flight.ended_at.is_(None)))):
+        if (_last_sample(session, flight) or flight.started_at) < cutoff:
+            _end_at_last_sample(session, flight, reason)
+            closed += 1
+    return closed
+
+
+def _last_sample(session: Session, flight: Flight) -> datetime | None:
+    return session.scalar(
+        select(func.max(TelemetrySample.time)).where(TelemetrySample.flight_id == flight.id)
+    )
+
+
+def _end_at_last_sample(session: Session, flight: Flight, reason: str) -> None:
+    flight.ended_at = _last_sample(session, flight) or flight.started_at
+    flight.end_reason = reason
 
 
 def add_event(
