@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
 from backend.auth import redact
-from backend.auth.ratelimit import LoginLimiter
+from backend.auth.ratelimit import login_limiter
 from backend.coverage.service import CoverageService
 from backend.drones.state import DroneRegistry
 from backend.flights import service as flights_service
@@ -92,7 +92,7 @@ class GroundStation:
 
             self.redis = RedisBridge(settings.redis_url, self.hub, settings.instance_id)
         self.database_ok = True
-        self.login_limiter = LoginLimiter()
+        self.login_limiter = login_limiter(settings.redis_url)
 
     def health(self) -> dict[str, Any]:
         """What ``/api/health`` and the ``status`` live message report; ``degraded`` if anything is down."""

@@ -1,20 +1,26 @@
-"""Failed logins are limited per client address and per user name, in memory.
+"""Failed logins are limited per client address and per user name.
 
 A sliding window: after ``max_failures`` failed attempts within ``window_s`` a key is refused with
 429 until its oldest failure leaves the window. A success clears the name's and the address's
-failures. Each instance counts its own; behind N instances an attacker gets N times the budget,
-which Argon2's cost per attempt still keeps slow.
+failures. One instance counts in memory; several share their counts through Redis (a sorted set
+per key), so N instances do not give an attacker N times the budget. While Redis is unreachable
+each instance falls back to its own counts: logins keep working, limited per instance.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
+import uuid
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 from backend.errors import ApiError
+
+log = logging.getLogger(__name__)
 
 MAX_FAILURES = 10
 WINDOW_S = 60.0
@@ -71,3 +77,68 @@ class LoginLimiter:
         with self._lock:
             for key in self._keys(client, username):
                 self._failures.pop(key, None)
+
+
+class SharedLoginLimiter(LoginLimiter):
+    """The same budget counted in Redis for every instance (wall-clock times: shared between hosts)."""
+
+    PREFIX = "searchlight:login-failures:"
+
+    def __init__(self, redis_url: str, max_failures: int = MAX_FAILURES, window_s: float = WINDOW_S) -> None:
+        import redis
+
+        super().__init__(max_failures, window_s, clock=time.time)
+        self._redis: Any = redis.Redis.from_url(redis_url, socket_timeout=0.5, socket_connect_timeout=0.5)
+        self._errors: tuple[type[Exception], ...] = (redis.RedisError, OSError)
+
+    def _shared(self, what: str, action: Callable[[Any], None]) -> bool:
+        """Runs ``action`` on Redis; False (and the in-memory count is used) if Redis is away."""
+        try:
+            action(self._redis)
+        except self._errors as e:
+            log.warning("login limiter (%s): Redis unreachable (%s); counting on this instance only", what, e)
+            return False
+        return True
+
+    def check(self, client: str | None, username: str) -> None:
+        retry: list[float] = []
+
+        def run(r: Any) -> None:
+            now = self.clock()
+            pipe = r.pipeline()
+            for key in self._keys(client, username):
+                pipe.zremrangebyscore(self.PREFIX + key, "-inf", now - self.window_s)
+                pipe.zcard(self.PREFIX + key)
+                pipe.zrange(self.PREFIX + key, 0, 0, withscores=True)
+            results = pipe.execute()
+            for count, oldest in zip(results[1::3], results[2::3], strict=True):
+                if count >= self.max_failures and oldest:
+                    retry.append(self.window_s - (now - float(oldest[0][1])))
+
+        if not self._shared("check", run):
+            super().check(client, username)
+        elif retry:
+            raise TooManyAttemptsError(max(retry))
+
+    def failed(self, client: str | None, username: str) -> None:
+        def run(r: Any) -> None:
+            now = self.clock()
+            pipe = r.pipeline()
+            for key in self._keys(client, username):
+                pipe.zadd(self.PREFIX + key, {f"{now:.6f}:{uuid.uuid4().hex[:8]}": now})
+                pipe.zremrangebyrank(self.PREFIX + key, 0, -self.max_failures - 1)  # bounded
+                pipe.expire(self.PREFIX + key, math.ceil(self.window_s))
+            pipe.execute()
+
+        if not self._shared("failed", run):
+            super().failed(client, username)
+
+    def succeeded(self, client: str | None, username: str) -> None:
+        super().succeeded(client, username)
+        self._shared(
+            "succeeded", lambda r: r.delete(*(self.PREFIX + k for k in self._keys(client, username)))
+        )
+
+
+def login_limiter(redis_url: str | None) -> LoginLimiter:
+    return SharedLoginLimiter(redis_url) if redis_url else LoginLimiter()

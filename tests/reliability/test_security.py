@@ -20,11 +20,12 @@ from websockets.sync.client import connect
 
 from backend.app import create_app
 from backend.auth import service
+from backend.auth.ratelimit import MAX_FAILURES, WINDOW_S, SharedLoginLimiter, TooManyAttemptsError
 from backend.db import transaction
 from backend.station import GroundStation
 from tests.conftest import ProcessGroup
 from tests.integration.backend.conftest import make_settings
-from tests.reliability.conftest import start_station
+from tests.reliability.conftest import RedisServer, start_station
 
 # The least role each mutating route needs; None: open to anyone (the login itself, logout).
 MUTATING_ROUTES: dict[tuple[str, str], str | None] = {
@@ -111,6 +112,23 @@ def test_failed_logins_are_rate_limited(client: TestClient) -> None:
     assert r.status_code == 429 and "too many" in r.json()["message"]
     other = client.post("/api/auth/login", json={"username": "operator", "password": PASSWORD})
     assert other.status_code == 429
+
+
+def test_login_budget_is_shared_by_instances_through_redis(redis_server: RedisServer) -> None:
+    a, b = SharedLoginLimiter(redis_server.url), SharedLoginLimiter(redis_server.url)
+    for i in range(MAX_FAILURES):
+        (a if i % 2 else b).failed("10.0.0.9", f"name-{i}")  # a spray of names from one address
+    with pytest.raises(TooManyAttemptsError) as refused:
+        b.check("10.0.0.9", "anyone")
+    assert 0 < refused.value.retry_after_s <= WINDOW_S
+    a.check("10.0.0.10", "anyone")  # another address is not limited
+    # Redis gone: logins still work, counted per instance.
+    redis_server.stop()
+    b.check("10.0.0.9", "anyone")
+    for _ in range(MAX_FAILURES):
+        b.failed("10.0.0.11", "x")
+    with pytest.raises(TooManyAttemptsError):
+        b.check("10.0.0.11", "x")
 
 
 def test_paths_cannot_escape_their_folders(client: TestClient, station: GroundStation) -> None:
