@@ -8,6 +8,8 @@ x-gcs-env: &gcs-env
   SEARCHLIGHT_DATABASE_URL: postgresql+psycopg://searchlight:searchlight@postgres:5432/searchlight
   SEARCHLIGHT_REDIS_URL: redis://redis:6379/0
   SEARCHLIGHT_MAP_ENABLED: "false"
+  # Agents in other containers must present this; set your own for anything beyond a trial run.
+  SEARCHLIGHT_AGENT_TOKEN: ${SEARCHLIGHT_AGENT_TOKEN:-simulated-agents-only-change-me}
 
 x-gcs-health: &gcs-health
   test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=2)"]
@@ -87,12 +89,16 @@ services:
   sim-agent-1:
     build: .
     command: ["agent", "--sim", "--system-id", "1", "--mavlink", "udpout:gcs-1:14550", "--gcs", "http://proxy:8000"]
+    environment:
+      SEARCHLIGHT_GCS_TOKEN: ${SEARCHLIGHT_AGENT_TOKEN:-simulated-agents-only-change-me}
     depends_on:
       - proxy
 
   sim-agent-2:
     build: .
     command: ["agent", "--sim", "--system-id", "2", "--mavlink", "udpout:gcs-2:14550", "--gcs", "http://proxy:8000"]
+    environment:
+      SEARCHLIGHT_GCS_TOKEN: ${SEARCHLIGHT_AGENT_TOKEN:-simulated-agents-only-change-me}
     depends_on:
       - proxy
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 
 from drone_agent.configfile import LayeredSettings
 
@@ -49,6 +49,11 @@ class GcsSettings(LayeredSettings):
     )
     redis_url: str | None = Field(
         None, description="Redis for live events shared by several instances (redis://HOST:6379/0)"
+    )
+    agent_token: SecretStr | None = Field(
+        None,
+        min_length=16,
+        description="secret every drone agent presents on /ws/agent; unset: agents on this machine only",
     )
     instance_id: str | None = Field(
         None,

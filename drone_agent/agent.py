@@ -214,6 +214,7 @@ class Agent:
                 frame_buffer=settings.frame_buffer,
                 jpeg_quality=round(self.params.get("UPL_JPEG_Q")),
                 max_width=round(self.params.get("UPL_MAX_W")),
+                token=settings.gcs_token.get_secret_value() if settings.gcs_token else None,
             )
             if settings.sim and not mission:
                 from drone_agent.link.synthetic import SyntheticCamera

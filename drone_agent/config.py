@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar, Literal
 
-from pydantic import AnyHttpUrl, Field, field_validator, model_validator
+from pydantic import AnyHttpUrl, Field, SecretStr, field_validator, model_validator
 
 from drone_agent.configfile import LayeredSettings
 
@@ -23,6 +23,9 @@ class AgentSettings(LayeredSettings):
         description="pymavlink connection string: udpout:HOST:PORT sends to the GCS, udpin:HOST:PORT listens",
     )
     gcs: AnyHttpUrl | None = Field(None, description="ground station URL for the frame/detection stream")
+    gcs_token: SecretStr | None = Field(
+        None, description="the ground station's agent token (its SEARCHLIGHT_AGENT_TOKEN), sent on the stream"
+    )
     sim: bool = Field(False, description="run against the built-in quadcopter simulator instead of hardware")
     seed: int = Field(1, description="simulator seed (deterministic runs)")
     heartbeat_hz: float = Field(1.0, gt=0, le=10, description="HEARTBEAT rate")
@@ -77,9 +80,11 @@ class AgentSettings(LayeredSettings):
     )
     camera_fps: float = Field(4.0, gt=0.0, le=30.0, description="simulated camera frame rate")
     detector: str | None = Field(None, description="person detector (default: the best registered)")
-    detector_threshold: float = Field(0.3, gt=0.0, lt=1.0, description="detector score threshold")
-    detector_tile_px: int = Field(
-        160, ge=0, le=1280, description="tiled inference tile side (0: whole frame)"
+    detector_threshold: float | None = Field(
+        None, gt=0.0, lt=1.0, description="detector score threshold (default: the model's operating point)"
+    )
+    detector_tile_px: int | None = Field(
+        None, ge=0, le=1280, description="tiled inference tile side, 0: whole frame (default: the model's)"
     )
 
     @model_validator(mode="after")

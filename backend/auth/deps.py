@@ -7,6 +7,7 @@ on any other address, every request needs a login (a Bearer token or the session
 
 from __future__ import annotations
 
+import hmac
 import ipaddress
 from collections.abc import Callable
 from typing import Annotated
@@ -108,3 +109,21 @@ def origin_allowed(conn: HTTPConnection) -> bool:
         return True
     _scheme, _, rest = origin.partition("://")
     return rest.rstrip("/") == conn.headers.get("host", "")
+
+
+def agent_refusal(conn: HTTPConnection) -> str | None:
+    """Why an agent may not stream to this station (None: it may). With an agent token configured,
+    every agent presents it (``Authorization: Bearer``); without one, only agents on this machine
+    connect (the demo), so nobody on the field network can inject sightings."""
+    station: GroundStation = conn.app.state.station
+    expected = station.settings.agent_token
+    if expected is None:
+        client = conn.client.host if conn.client else None
+        if is_loopback(client):
+            return None
+        return "agents from other machines need the station's agent token (SEARCHLIGHT_AGENT_TOKEN)"
+    scheme, _, value = conn.headers.get("authorization", "").partition(" ")
+    presented = value.strip() if scheme.lower() == "bearer" else ""
+    if not hmac.compare_digest(presented.encode(), expected.get_secret_value().encode()):
+        return "wrong or missing agent token"
+    return None

@@ -19,7 +19,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
 from sqlalchemy.exc import InterfaceError, OperationalError
 
-from backend.auth.deps import origin_allowed
+from backend.auth.deps import agent_refusal, origin_allowed
 from backend.db import transaction
 from backend.sightings import service
 from backend.sightings.schemas import SightingOut
@@ -45,6 +45,14 @@ async def agent_stream(websocket: WebSocket) -> None:
         await websocket.close(code=1008, reason="origin not allowed")
         return
     await websocket.accept()
+    refusal = agent_refusal(websocket)
+    if refusal is not None:
+        # Accepted first so the agent reads the reason in the close frame (a refused handshake
+        # would say only "HTTP 403").
+        client = websocket.client.host if websocket.client else "?"
+        log.warning("agent stream from %s refused: %s", client, refusal)
+        await websocket.close(code=1008, reason=refusal)
+        return
     # The writer applies back-pressure: when the queue is full, reading stops until it drains.
     queue: asyncio.Queue[Durable | tuple[str, bytes] | None] = asyncio.Queue(QUEUE_LIMIT)
     writer = asyncio.create_task(_write(station, websocket, queue), name="agent-writer")

@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from websockets.exceptions import ConnectionClosed
+from websockets.frames import CloseCode
 
 from drone_agent.link.spool import Spool
 from drone_agent.protocol import (
@@ -162,9 +164,11 @@ class Uplink:
         frame_buffer: int = 4,
         jpeg_quality: int = 80,
         max_width: int = 640,
+        token: str | None = None,
         clock: Callable[[], float] = time.time,
     ) -> None:
         self.url = ws_url(gcs)
+        self._headers = {"Authorization": f"Bearer {token}"} if token else {}
         self.drone_id = drone_id
         self.spool = spool
         self.frame_interval_s = 1.0 / frame_hz
@@ -292,6 +296,11 @@ class Uplink:
             started = time.monotonic()
             try:
                 await self._session()
+            except ConnectionClosed as e:
+                refused = e.rcvd is not None and e.rcvd.code == CloseCode.POLICY_VIOLATION
+                # A refusal (wrong token, wrong origin) is the operator's to fix: always said.
+                level = logging.WARNING if refused else logging.INFO
+                log.log(level, "uplink: %s", e.rcvd.reason if refused and e.rcvd else e)
             except Exception as e:  # any failure of one connection: log, back off, reconnect
                 log.log(
                     logging.INFO if self.counters.connects else logging.DEBUG,
@@ -315,7 +324,7 @@ class Uplink:
 
         async with connect(
             self.url, open_timeout=5, ping_interval=PING_S[0], ping_timeout=PING_S[1], close_timeout=1,
-            max_size=1 << 20,
+            max_size=1 << 20, additional_headers=self._headers,
         ) as ws:  # fmt: skip
             await ws.send(Hello(drone_id=self.drone_id, agent_version=AGENT_VERSION).model_dump_json())
             self.counters.connects += 1

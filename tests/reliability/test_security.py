@@ -23,9 +23,12 @@ from backend.auth import service
 from backend.auth.ratelimit import MAX_FAILURES, WINDOW_S, SharedLoginLimiter, TooManyAttemptsError
 from backend.db import transaction
 from backend.station import GroundStation
+from drone_agent import protocol
+from drone_agent.link.spool import Spool
+from drone_agent.link.uplink import Uplink
 from tests.conftest import ProcessGroup
 from tests.integration.backend.conftest import make_settings
-from tests.reliability.conftest import RedisServer, start_station
+from tests.reliability.conftest import RedisServer, make_sighting, start_station, until
 
 # The least role each mutating route needs; None: open to anyone (the login itself, logout).
 MUTATING_ROUTES: dict[tuple[str, str], str | None] = {
@@ -157,6 +160,67 @@ def test_websocket_origins_are_checked(client: TestClient) -> None:
         ):
             ws.receive_text()
         assert refused.value.code == 1008, path
+
+
+def _agent_refusal(client: TestClient, headers: dict[str, str] | None = None) -> str | None:
+    """The close reason the station gives an agent, or None when it takes (and acks) a sighting."""
+    sighting = make_sighting(9, 1)
+    try:
+        with client.websocket_connect("/ws/agent", headers=headers or {}) as ws:
+            ws.send_text(protocol.Hello(drone_id=9, agent_version="test").model_dump_json())
+            ws.send_text(sighting.model_dump_json())
+            ack = protocol.Ack.model_validate_json(ws.receive_text())
+    except WebSocketDisconnect as closed:
+        assert closed.code == 1008
+        return str(closed.reason)
+    assert ack.sighting_ids == [sighting.sighting_id]
+    return None
+
+
+def test_agents_from_other_machines_need_the_agent_token(tmp_path: Path) -> None:
+    token = "field-secret-0123456789"
+    for configured in (None, token):
+        station = GroundStation(
+            make_settings(tmp_path / str(bool(configured)), map_enabled=False, agent_token=configured)
+        )
+        station.open()
+        try:
+            with TestClient(create_app(station), client=("10.0.0.5", 40000)) as remote:
+                refusal = _agent_refusal(remote)
+                assert refusal is not None and ("agent token" in refusal), refusal
+                wrong = _agent_refusal(remote, {"Authorization": "Bearer field-secret-0123456788"})
+                assert wrong is not None
+                if configured:
+                    assert _agent_refusal(remote, {"Authorization": f"Bearer {token}"}) is None
+            with TestClient(create_app(station)) as local:  # this machine (the demo's agent)
+                if configured:
+                    assert _agent_refusal(local) is not None  # with a token, everyone shows it
+                else:
+                    assert _agent_refusal(local) is None
+        finally:
+            station.engine.dispose()
+
+
+def test_the_agent_presents_its_token(
+    processes: ProcessGroup, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    token = "field-secret-0123456789"
+    station = start_station(processes, "gcs", tmp_path / "gcs", env={"SEARCHLIGHT_AGENT_TOKEN": token})
+    for presented in (None, token):
+        uplink = Uplink(station.url, 9, Spool(tmp_path / f"spool-{bool(presented)}"), token=presented)
+        sighting = make_sighting(9, 1, tag=str(bool(presented)))
+        uplink.record_sighting(sighting, None)
+        uplink.start()
+        try:
+            if presented is None:
+                until(lambda: "wrong or missing agent token" in caplog.text, 20, "refusal not logged")
+                assert any(r.levelname == "WARNING" for r in caplog.records if "agent token" in r.message)
+                assert len(uplink.spool) == 1  # kept until a station takes it
+            else:
+                until(lambda u=uplink: len(u.spool) == 0, 20, "sighting not acknowledged", station.proc.log)
+        finally:
+            uplink.stop()
+    assert token not in station.proc.log()
 
 
 def test_no_password_or_token_in_the_log(processes: ProcessGroup, tmp_path: Path) -> None:
