@@ -13,6 +13,7 @@ import logging
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from sqlalchemy import insert, select
+from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.db import transaction
@@ -34,6 +36,10 @@ log = logging.getLogger(__name__)
 
 _TLOG_STAMP = struct.Struct(">Q")
 FLUSH_INTERVAL_S = 1.0
+# Samples kept while the database is away: about 15 minutes of ten drones at 5 Hz. Beyond it the
+# oldest go first (counted): the track keeps its newest part, the station its memory.
+MAX_PENDING_SAMPLES = 50_000
+RETRY_DOWN_S = 5.0  # while the database is away, try it this often (each try can block on a timeout)
 
 Publish = Callable[[dict[str, Any]], None]
 
@@ -60,9 +66,11 @@ class FlightRecorder:
         self.clock = clock
         self._open: dict[int, _Open] = {}
         self._last_sample: dict[int, float] = {}
-        self._samples: list[dict[str, Any]] = []
+        self._samples: deque[dict[str, Any]] = deque()
         self._last_flush = clock()
         self._lock = threading.RLock()
+        self.samples_dropped = 0
+        self._database_down = False
 
     def flight_of(self, drone_id: int) -> int | None:
         # No lock on purpose: callers ask from inside their own transactions, and waiting here for
@@ -141,6 +149,9 @@ class FlightRecorder:
             last = self._last_sample.get(live.id)
             if last is None or now - last >= self.sample_interval_s:
                 self._last_sample[live.id] = now
+                if len(self._samples) >= MAX_PENDING_SAMPLES:  # the database has been away a while
+                    self._samples.popleft()
+                    self.samples_dropped += 1
                 self._samples.append(_sample_row(live, self.flight_of(live.id)))
             due = now - self._last_flush >= FLUSH_INTERVAL_S
         if due:
@@ -153,21 +164,47 @@ class FlightRecorder:
             self.flush()
 
     def flush(self) -> None:
+        """Writes the pending samples. While the database is away they stay pending (bounded) and
+        go in with a later flush: an outage leaves no hole in the flight's track."""
         with self._lock:
             self._last_flush = self.clock()
-            rows, self._samples = self._samples, []
+            rows, self._samples = list(self._samples), deque()
             for current in self._open.values():
                 if current.tlog is not None:
                     current.tlog.flush()
-        if rows:
-            with transaction(self.sessions) as session:
-                # Telemetry from a system id never heard in a heartbeat has no drone row: dropping it
-                # here keeps one such packet from failing (and losing) every drone's batch.
-                ids = {row["drone_id"] for row in rows}
-                known = set(session.scalars(select(Drone.id).where(Drone.id.in_(ids))))
-                rows = [row for row in rows if row["drone_id"] in known]
-                if rows:
-                    session.execute(insert(TelemetrySample), rows)
+        if not rows:
+            return
+        try:
+            self._write(rows)
+        except (OperationalError, InterfaceError) as e:
+            with self._lock:
+                self._samples.extendleft(reversed(rows))
+                dropped = 0
+                while len(self._samples) > MAX_PENDING_SAMPLES:
+                    self._samples.popleft()
+                    dropped += 1
+                self.samples_dropped += dropped
+                first = not self._database_down
+                self._database_down = True
+                self._last_flush = self.clock() + RETRY_DOWN_S - FLUSH_INTERVAL_S
+            if first:
+                log.warning("telemetry kept in memory until the database is back: %s", str(e).splitlines()[0])
+            if dropped:
+                log.warning("database still away: %d oldest telemetry samples dropped", dropped)
+            return
+        if self._database_down:
+            self._database_down = False
+            log.info("database back: pending telemetry written")
+
+    def _write(self, rows: list[dict[str, Any]]) -> None:
+        with transaction(self.sessions) as session:
+            # Telemetry from a system id never heard in a heartbeat has no drone row: dropping it
+            # here keeps one such packet from failing (and losing) every drone's batch.
+            ids = {row["drone_id"] for row in rows}
+            known = set(session.scalars(select(Drone.id).where(Drone.id.in_(ids))))
+            rows = [row for row in rows if row["drone_id"] in known]
+            if rows:
+                session.execute(insert(TelemetrySample), rows)
 
     def close_all(self, reason: str = "shutdown") -> None:
         with self._lock:
