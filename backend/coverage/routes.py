@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Response
 
 from backend.auth.deps import CurrentOperator, ReviewerDep
 from backend.coverage.schemas import CoverageFormat, CoverageSummary, SearchAreaIn, SearchAreaOut
-from backend.deps import StationDep
+from backend.deps import DroneFilter, FlightFilter, StationDep
 from backend.errors import NotFoundError
 
 router = APIRouter(tags=["coverage"])
@@ -26,8 +25,8 @@ def coverage(
     station: StationDep,
     _who: CurrentOperator,
     format: CoverageFormat = "json",
-    drone: Annotated[int | None, Query(ge=1, le=255)] = None,
-    flight: int | None = None,
+    drone: DroneFilter = None,
+    flight: FlightFilter = None,
 ) -> CoverageSummary | Response:
     """``json``: frames, searched m² and the share of the search area, per drone and flight and in
     all; ``geojson`` / ``kml``: the searched ground as polygons (GeoJSON in local metres of the launch

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 CoverageFormat = Literal["json", "geojson", "kml"]
+# A small drone searches a few square kilometres: larger areas are a typo (or an attack on the
+# station's memory: the area is sampled on a grid to measure the share searched).
+MAX_AREA_EXTENT_M = 10_000.0
+_M_PER_DEG = 111_195.0
 AreaFrame = Literal["wgs84", "local"]
 
 
@@ -20,6 +25,25 @@ class SearchAreaIn(BaseModel):
     name: str = Field(default="", max_length=128)
     frame: AreaFrame = "wgs84"
     polygon: list[tuple[float, float]] = Field(min_length=3, max_length=1000)
+
+    @model_validator(mode="after")
+    def _on_the_ground(self) -> SearchAreaIn:
+        if not all(math.isfinite(v) for p in self.polygon for v in p):
+            raise ValueError("polygon vertices must be finite numbers")
+        a = [p[0] for p in self.polygon]
+        b = [p[1] for p in self.polygon]
+        if self.frame == "wgs84":
+            if not (all(-90.0 <= v <= 90.0 for v in a) and all(-180.0 <= v <= 180.0 for v in b)):
+                raise ValueError("wgs84 vertices are [lat_deg (-90..90), lon_deg (-180..180)]")
+            lat = math.radians(sum(a) / len(a))
+            extent = max((max(a) - min(a)) * _M_PER_DEG, (max(b) - min(b)) * _M_PER_DEG * math.cos(lat))
+        else:
+            extent = max(max(a) - min(a), max(b) - min(b))
+        if extent > MAX_AREA_EXTENT_M:
+            raise ValueError(
+                f"the area spans {extent / 1000:.1f} km; at most {MAX_AREA_EXTENT_M / 1000:.0f} km"
+            )
+        return self
 
 
 class SearchAreaOut(SearchAreaIn):

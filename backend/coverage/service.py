@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import threading
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +41,7 @@ CELL_M = 1.0
 HALF_SIZE_M = 600.0  # each grid spans ±600 m of its home: beyond the range of a small drone's search
 PUBLISH_INTERVAL_S = 1.0
 AREA_ID = 1
+MAX_AREA_SAMPLES = 1_000_000
 
 
 @dataclass
@@ -86,6 +88,8 @@ def _prepare(out: SearchAreaOut, cell_m: float) -> _Area:
         ltp = LocalTangentPlane(float(pts[:, 0].mean()), float(pts[:, 1].mean()))
         pts = np.array([ltp.from_geodetic(lat, lon)[:2] for lat, lon in pts])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
+    # Sampled at the grid's cell, coarser for a large area: the share searched stays to ~0.1 %.
+    cell_m = max(cell_m, math.sqrt(float(np.prod(hi - lo)) / MAX_AREA_SAMPLES))
     n = np.arange(lo[0] + cell_m / 2, hi[0], cell_m)
     e = np.arange(lo[1] + cell_m / 2, hi[1], cell_m)
     nn, ee = np.meshgrid(n, e, indexing="ij")

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from backend.deps import RegistryDep
+from backend.deps import DroneId, RegistryDep
 from backend.drones.schemas import DroneLive
 from backend.errors import NotFoundError
 
@@ -16,7 +16,7 @@ def list_drones(registry: RegistryDep) -> list[DroneLive]:
 
 
 @router.get("/{drone_id}", response_model=DroneLive)
-def get_drone(drone_id: int, registry: RegistryDep) -> DroneLive:
+def get_drone(drone_id: DroneId, registry: RegistryDep) -> DroneLive:
     live = registry.live(drone_id)
     if live is None:
         raise NotFoundError(f"no drone with system id {drone_id} has been heard")

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Query, Response
 from fastapi.responses import FileResponse
 
 from backend.auth.deps import CurrentOperator
-from backend.deps import SessionDep, StationDep
+from backend.deps import DroneFilter, FlightId, Offset, SessionDep, StationDep
 from backend.errors import NotFoundError
 from backend.export import formats
 from backend.flights import service
@@ -28,9 +28,9 @@ router = APIRouter(prefix="/api", tags=["flights"])
 def list_flights(
     session: SessionDep,
     _who: CurrentOperator,
-    drone: int | None = None,
+    drone: DroneFilter = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
 ) -> FlightPage:
     rows, total = service.list_flights(session, drone, limit, offset)
     return FlightPage(items=[FlightOut.model_validate(r) for r in rows], total=total)
@@ -38,7 +38,7 @@ def list_flights(
 
 @router.get("/flights/{flight_id}", response_model=FlightDetail)
 def get_flight(
-    flight_id: int, session: SessionDep, station: StationDep, _who: CurrentOperator
+    flight_id: FlightId, session: SessionDep, station: StationDep, _who: CurrentOperator
 ) -> FlightDetail:
     flight = service.get_flight(session, flight_id)
     tlog = flight.tlog_name is not None and (station.settings.flight_log_dir / flight.tlog_name).is_file()
@@ -56,7 +56,7 @@ def get_flight(
     responses={200: {"content": {"text/csv": {}}}},
 )
 def flight_telemetry(
-    flight_id: int, session: SessionDep, _who: CurrentOperator, format: TelemetryFormat = "json"
+    flight_id: FlightId, session: SessionDep, _who: CurrentOperator, format: TelemetryFormat = "json"
 ) -> list[TelemetryOut] | Response:
     samples = [TelemetryOut.model_validate(s) for s in service.telemetry(session, flight_id)]
     if format == "csv":
@@ -74,7 +74,7 @@ def flight_telemetry(
     responses={200: {"content": {"application/geo+json": {}}}},
 )
 def flight_track(
-    flight_id: int, session: SessionDep, _who: CurrentOperator, format: TrackFormat = "geojson"
+    flight_id: FlightId, session: SessionDep, _who: CurrentOperator, format: TrackFormat = "geojson"
 ) -> Response:
     """The flight's path from its position samples, for GIS tools."""
     flight = FlightOut.model_validate(service.get_flight(session, flight_id))
@@ -93,7 +93,7 @@ def flight_track(
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
 def flight_tlog(
-    flight_id: int, session: SessionDep, station: StationDep, _who: CurrentOperator
+    flight_id: FlightId, session: SessionDep, station: StationDep, _who: CurrentOperator
 ) -> FileResponse:
     """The raw MAVLink of the flight (QGroundControl, MAVProxy and pymavlink replay it)."""
     flight = service.get_flight(session, flight_id)
@@ -104,7 +104,7 @@ def flight_tlog(
 
 
 @router.get("/flights/{flight_id}/events", response_model=list[EventOut])
-def flight_events(flight_id: int, session: SessionDep, _who: CurrentOperator) -> list[EventOut]:
+def flight_events(flight_id: FlightId, session: SessionDep, _who: CurrentOperator) -> list[EventOut]:
     service.get_flight(session, flight_id)
     return [EventOut.model_validate(e) for e in service.events(session, flight_id=flight_id, limit=10_000)]
 
@@ -113,7 +113,7 @@ def flight_events(flight_id: int, session: SessionDep, _who: CurrentOperator) ->
 def list_events(
     session: SessionDep,
     _who: CurrentOperator,
-    drone: int | None = None,
+    drone: DroneFilter = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 200,
 ) -> list[EventOut]:
     """Newest first: arming, failsafes, link loss."""

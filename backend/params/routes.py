@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Query
 
 from backend.auth.deps import CurrentOperator, EngineerDep
 from backend.db import transaction
-from backend.deps import SessionDep, StationDep
+from backend.deps import DroneId, SessionDep, StationDep
 from backend.errors import DroneTimeoutError, NotFoundError, RefusedError
 from backend.flights import service as flights_service
 from backend.flights.schemas import EventOut
@@ -44,7 +44,7 @@ def _known(station: GroundStation, drone_id: int) -> None:
 
 
 @router.get("/params", response_model=list[ParamOut])
-async def list_params(drone_id: int, station: StationDep, _who: CurrentOperator) -> list[ParamOut]:
+async def list_params(drone_id: DroneId, station: StationDep, _who: CurrentOperator) -> list[ParamOut]:
     """Every parameter, read from the drone (PARAM_REQUEST_LIST) unless already complete here."""
     _known(station, drone_id)
     values = await station.bridge.fetch_all(drone_id)
@@ -55,7 +55,7 @@ async def list_params(drone_id: int, station: StationDep, _who: CurrentOperator)
 
 @router.put("/params/{name}", response_model=ParamChangeOut)
 async def set_param(
-    drone_id: int, name: ParamName, body: ParamSet, station: StationDep, who: EngineerDep
+    drone_id: DroneId, name: ParamName, body: ParamSet, station: StationDep, who: EngineerDep
 ) -> ParamChangeOut:
     """PARAM_SET, resent on silence. 200: the acknowledged value; 422: refused, with the drone's reason;
     504: no answer. Every attempt is recorded."""
@@ -79,7 +79,7 @@ async def set_param(
 
 @router.get("/param-changes", response_model=list[ParamChangeOut])
 def param_changes(
-    drone_id: int,
+    drone_id: DroneId,
     session: SessionDep,
     _who: CurrentOperator,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 200,
@@ -121,19 +121,19 @@ async def _command(
 
 
 @router.post("/commands/arm", response_model=CommandOut)
-async def arm(drone_id: int, station: StationDep, who: EngineerDep) -> CommandOut:
+async def arm(drone_id: DroneId, station: StationDep, who: EngineerDep) -> CommandOut:
     await _command(station, drone_id, "arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), who.username)
     return CommandOut(command="arm", result="accepted")
 
 
 @router.post("/commands/disarm", response_model=CommandOut)
-async def disarm(drone_id: int, station: StationDep, who: EngineerDep) -> CommandOut:
+async def disarm(drone_id: DroneId, station: StationDep, who: EngineerDep) -> CommandOut:
     await _command(station, drone_id, "disarm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), who.username)
     return CommandOut(command="disarm", result="accepted")
 
 
 @router.post("/commands/step-test", response_model=CommandOut)
-async def step_test(drone_id: int, body: StepTest, station: StationDep, who: EngineerDep) -> CommandOut:
+async def step_test(drone_id: DroneId, body: StepTest, station: StationDep, who: EngineerDep) -> CommandOut:
     params = (float(AXES[body.axis]), body.value)
     await _command(station, drone_id, "step test", MAV_CMD_STEP_TEST, params, who.username)
     return CommandOut(command="step-test", result="accepted")

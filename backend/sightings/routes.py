@@ -7,7 +7,7 @@ from fastapi import APIRouter, Depends, Query, Response
 
 from backend.auth.deps import CurrentOperator, ReviewerDep
 from backend.db import after_commit
-from backend.deps import SessionDep, StationDep
+from backend.deps import DroneFilter, FlightFilter, Offset, SessionDep, StationDep
 from backend.errors import ApiError
 from backend.export import formats
 from backend.sightings import service
@@ -27,8 +27,8 @@ EXPORT_LIMIT = 100_000
 
 
 def sighting_filter(
-    flight: int | None = None,
-    drone: int | None = None,
+    flight: FlightFilter = None,
+    drone: DroneFilter = None,
     status: Annotated[list[ReviewStatus] | None, Query(description="repeat for several")] = None,
     min_score: Annotated[float | None, Query(ge=0, le=1)] = None,
     since: datetime | None = None,
@@ -59,7 +59,7 @@ def list_sightings(
     f: FilterDep,
     sort: SortKey = "-time",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
 ) -> SightingPage:
     rows, total = service.search(session, f, sort, limit, offset)
     return SightingPage(items=[service.to_out(r) for r in rows], total=total, limit=limit, offset=offset)

@@ -7,6 +7,7 @@ restart it without disturbing anything else on the machine.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -91,9 +92,9 @@ def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
 # --- PostgreSQL --------------------------------------------------------------------------------
 
 
-@pytest.fixture
-def pg_url() -> Iterator[str]:
-    """A fresh database on the shared PostgreSQL server, dropped afterwards."""
+@contextlib.contextmanager
+def fresh_pg_database() -> Iterator[str]:
+    """A fresh database on the shared PostgreSQL server, dropped afterwards (skips if unreachable)."""
     from sqlalchemy import text
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import OperationalError
@@ -114,6 +115,12 @@ def pg_url() -> Iterator[str]:
         with admin.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
             conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
         admin.dispose()
+
+
+@pytest.fixture
+def pg_url() -> Iterator[str]:
+    with fresh_pg_database() as url:
+        yield url
 
 
 class PrivatePostgres:
