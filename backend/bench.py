@@ -1,11 +1,16 @@
-"""``searchlight bench gcs``: one ground station process under simulated drones and browsers.
+"""``searchlight bench gcs``: ground station processes under simulated drones and browsers.
 
-Per database (SQLite, PostgreSQL): N drones send MAVLink telemetry over UDP and sightings, snapshots
-and frames over ``/ws/agent``; M browsers hold ``/ws/live`` open, some deliberately slow (they read
-one message a second); a REST client polls the sighting list throughout. Reported: MAVLink
-messages/s the station ingested, sightings/s stored and acknowledged, REST p50/p99, fan-out delay
-(agent send → fast browser receipt of the stored sighting) p50/p99, the station's peak RSS, and
-sightings lost (sent but not in the database at the end: must be 0).
+Per database (SQLite, PostgreSQL): ``--instances`` ground stations on the one database (several
+share live events through Redis, as behind a load balancer), N drones each sending MAVLink
+telemetry over UDP to one instance and sightings, snapshots and frames over ``/ws/agent``; M
+browsers spread over the instances hold ``/ws/live`` open, some deliberately slow (they read one
+message a second); a REST client polls the sighting list of every instance throughout.
+
+Reported per load phase: MAVLink messages/s ingested, sightings/s stored and acknowledged, REST
+p50/p99, fan-out delay (agent send → fast browser receipt of the stored sighting, on any instance)
+p50/p99, CPU and peak RSS per instance, and sightings lost (sent but not in the database at the
+end: must be 0). ``--curve 1,5,10,20`` runs one phase per drone count on the same stations and
+reports how each figure grows; the top-level figures are the last phase's.
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ import sys
 import tempfile
 import time
 import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +35,24 @@ log = logging.getLogger(__name__)
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=int, default=10, help="simulated drones (default 10)")
     parser.add_argument(
+        "--curve", default="", help="comma-separated drone counts, one load phase each (e.g. 1,5,10,20)"
+    )
+    parser.add_argument(
         "--telemetry-hz", type=float, default=50.0, help="ATTITUDE rate per drone (default 50)"
     )
     parser.add_argument("--detections-hz", type=float, default=5.0, help="sightings per drone per second (5)")
     parser.add_argument("--frames-hz", type=float, default=5.0, help="frames per drone per second (5)")
     parser.add_argument("--clients", type=int, default=50, help="browser WebSockets (default 50)")
     parser.add_argument("--slow-clients", type=int, default=10, help="of which slow readers (default 10)")
-    parser.add_argument("--duration", type=float, default=10.0, help="seconds of load per database (10)")
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds of load per phase (10)")
+    parser.add_argument(
+        "--instances", type=int, default=1, help="ground station processes on one database (default 1)"
+    )
+    parser.add_argument(
+        "--redis",
+        default=os.environ.get("SEARCHLIGHT_BENCH_REDIS_URL", "redis://127.0.0.1:6379/0"),
+        help="Redis the instances share live events through (used with --instances 2 or more)",
+    )
     parser.add_argument(
         "--databases", default="sqlite,postgresql", help="comma-separated: sqlite, postgresql (default both)"
     )
@@ -50,12 +68,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import asyncio
 
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per request would drown the figures
+    counts = [int(c) for c in args.curve.split(",") if c.strip()] or [args.drones]
     results: dict[str, Any] = {}
     for name in [d.strip() for d in args.databases.split(",") if d.strip()]:
         with tempfile.TemporaryDirectory(prefix="searchlight-bench-") as tmp:
             try:
+                if name == "sqlite" and args.instances > 1:
+                    raise BenchUnavailableError("several instances share PostgreSQL, not a SQLite file")
                 with _Database(name, Path(tmp), args.postgres_url) as url:
-                    results[name] = asyncio.run(_bench(args, url, Path(tmp)))
+                    results[name] = asyncio.run(_bench(args, url, Path(tmp), counts))
             except BenchUnavailableError as e:
                 log.warning("%s skipped: %s", name, e)
                 results[name] = {"error": str(e)}
@@ -121,196 +143,300 @@ def _percentile(values: list[float], q: float) -> float:
     return round(ordered[index], 2)
 
 
-async def _bench(args: argparse.Namespace, db_url: str, tmp: Path) -> dict[str, Any]:
-    import asyncio
+def _free(kind: int) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class _Instance:
+    url: str
+    mavlink_port: int
+    popen: Any
+    process: Any  # psutil.Process
+    log_path: Path
+    peak_rss: int = 0
+
+    @property
+    def ws(self) -> str:
+        return self.url.replace("http", "ws", 1)
+
+    def log_tail(self) -> str:
+        return self.log_path.read_text(errors="replace")[-3000:]
+
+
+@contextlib.contextmanager
+def _stations(args: argparse.Namespace, db_url: str, tmp: Path) -> Iterator[list[_Instance]]:
+    """``args.instances`` ground stations on ``db_url``, started one after the other (the first
+    migrates the database), stopped on exit."""
     import socket
     import subprocess
-    import threading
 
     import httpx
     import psutil  # type: ignore[import-untyped]
+
+    started: list[_Instance] = []
+    logs = []
+    try:
+        for i in range(args.instances):
+            port, mav_port = _free(socket.SOCK_STREAM), _free(socket.SOCK_DGRAM)
+            log_path = tmp / f"gcs-{i + 1}.log"
+            logs.append(log_path.open("wb"))
+            env = {
+                **os.environ,
+                "SEARCHLIGHT_MAP_ENABLED": "false",
+                "SEARCHLIGHT_INSTANCE_ID": f"bench-{i + 1}",
+            }
+            if args.instances > 1:
+                env["SEARCHLIGHT_REDIS_URL"] = args.redis
+            popen = subprocess.Popen(
+                [sys.executable, "-m", "drone_agent", "gcs", "--port", str(port),
+                 "--data-dir", str(tmp / f"data-{i + 1}"), "--db", db_url,
+                 "--mavlink", f"udpin:127.0.0.1:{mav_port}"],
+                stdout=logs[-1], stderr=subprocess.STDOUT, env=env,
+            )  # fmt: skip
+            instance = _Instance(
+                f"http://127.0.0.1:{port}", mav_port, popen, psutil.Process(popen.pid), log_path
+            )
+            started.append(instance)
+            deadline = time.monotonic() + 60
+            while True:
+                if popen.poll() is not None or time.monotonic() > deadline:
+                    raise BenchUnavailableError(
+                        f"ground station {i + 1} did not start: {instance.log_tail()}"
+                    )
+                try:
+                    health = httpx.get(f"{instance.url}/api/health", timeout=2).json()
+                    if health["status"] == "ok":
+                        break
+                except (httpx.HTTPError, ValueError, KeyError):
+                    pass
+                time.sleep(0.1)
+        yield started
+    finally:
+        for instance in started:
+            instance.popen.terminate()
+        for instance in started:
+            try:
+                instance.popen.wait(15)
+            except subprocess.TimeoutExpired:
+                instance.popen.kill()
+                instance.popen.wait()
+        for f in logs:
+            f.close()
+
+
+async def _bench(args: argparse.Namespace, db_url: str, tmp: Path, counts: list[int]) -> dict[str, Any]:
+    with _stations(args, db_url, tmp) as instances:
+        curve = []
+        for phase, drones in enumerate(counts):
+            figures = await _phase(args, instances, drones, phase)
+            log.info("%d drones: %s", drones, figures)
+            curve.append({"drones": drones, **figures})
+        lost = sum(p["sightings_lost"] for p in curve)
+    last = dict(curve[-1])
+    last["sightings_lost"] = lost
+    last["instances_count"] = len(instances)
+    if len(counts) > 1:
+        last["curve"] = curve
+    return last
+
+
+async def _phase(
+    args: argparse.Namespace, instances: list[_Instance], drones: int, phase: int
+) -> dict[str, Any]:
+    import asyncio
+    import threading
+
+    import httpx
+    import psutil
     from websockets.asyncio.client import connect
 
     from drone_agent import protocol
 
-    def free(kind: int) -> int:
-        with socket.socket(socket.AF_INET, kind) as s:
-            s.bind(("127.0.0.1", 0))
-            return int(s.getsockname()[1])
+    send_times: dict[str, float] = {}
+    acked: set[str] = set()
+    sent: list[str] = []
+    fanout_ms: list[float] = []
+    rest_ms: list[float] = []
+    running = True
+    jpeg_frame = os.urandom(20_000)
+    jpeg_snap = os.urandom(4_000)
+    tag = f"bench-p{phase}"
 
-    port, mav_port = free(socket.SOCK_STREAM), free(socket.SOCK_DGRAM)
-    url = f"http://127.0.0.1:{port}"
-    ws_url = url.replace("http", "ws")
-    log_file = (tmp / "gcs.log").open("wb")
-    gcs = subprocess.Popen(
-        [sys.executable, "-m", "drone_agent", "gcs", "--port", str(port), "--data-dir", str(tmp / "data"),
-         "--db", db_url, "--mavlink", f"udpin:127.0.0.1:{mav_port}"],
-        stdout=log_file, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    proc = psutil.Process(gcs.pid)
-    peak_rss = 0
-    try:
-        async with httpx.AsyncClient(base_url=url, timeout=10) as http:
-            deadline = time.monotonic() + 60
-            while True:
-                if gcs.poll() is not None or time.monotonic() > deadline:
-                    raise BenchUnavailableError(
-                        "the ground station did not start: " + (tmp / "gcs.log").read_text()[-2000:]
-                    )
-                try:
-                    if (await http.get("/api/session")).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                await asyncio.sleep(0.1)
+    def home_of(drone_id: int) -> _Instance:
+        return instances[(drone_id - 1) % len(instances)]
 
-            stop = threading.Event()
-            sender = threading.Thread(target=_send_mavlink, args=(args, mav_port, stop), daemon=True)
-            send_times: dict[str, float] = {}
-            acked: set[str] = set()
-            sent: list[str] = []
-            fanout_ms: list[float] = []
-            rest_ms: list[float] = []
-            running = True
-            jpeg_frame = os.urandom(20_000)
-            jpeg_snap = os.urandom(4_000)
+    async def agent(drone_id: int) -> None:
+        async with connect(f"{home_of(drone_id).ws}/ws/agent", max_size=None) as ws:
+            await ws.send(protocol.Hello(drone_id=drone_id, agent_version="bench").model_dump_json())
 
-            async def agent(drone_id: int) -> None:
-                async with connect(f"{ws_url}/ws/agent", max_size=None) as ws:
-                    await ws.send(protocol.Hello(drone_id=drone_id, agent_version="bench").model_dump_json())
+            async def read_acks() -> None:
+                async for raw in ws:
+                    acked.update(protocol.Ack.model_validate_json(raw).sighting_ids)
 
-                    async def read_acks() -> None:
-                        async for raw in ws:
-                            acked.update(protocol.Ack.model_validate_json(raw).sighting_ids)
+            reader = asyncio.create_task(read_acks())
+            period = 1.0 / args.detections_hz
+            frame_every = max(1, round(args.detections_hz / max(args.frames_hz, 1e-6)))
+            n = 0
+            next_at = time.monotonic()
+            mine: list[str] = []
+            while running:
+                n += 1
+                pose = protocol.Pose(
+                    roll_rad=0.01, pitch_rad=0.0, yaw_rad=0.5, altitude_m=25.0,
+                    lat_deg=47.0 + drone_id * 1e-3, lon_deg=8.0 + n * 1e-6, north_m=None, east_m=None,
+                )  # fmt: skip
+                det = protocol.Detection(x1=300, y1=200, x2=340, y2=280, score=0.8, detector="bench")
+                s = protocol.Sighting(
+                    sighting_id=f"{tag}-{drone_id}-{n:08d}-{uuid.uuid4().hex[:6]}", drone_id=drone_id,
+                    frame_id=n, capture_time=time.time(), detection=det, pose=pose, has_snapshot=True,
+                )  # fmt: skip
+                send_times[s.sighting_id] = time.monotonic()
+                sent.append(s.sighting_id)
+                mine.append(s.sighting_id)
+                await ws.send(s.model_dump_json())
+                snap = protocol.SightingSnapshot(sighting_id=s.sighting_id)
+                await ws.send(protocol.pack_binary(snap, jpeg_snap))
+                if n % frame_every == 0:
+                    meta = protocol.FrameMeta(
+                        drone_id=drone_id, frame_id=n, capture_time=time.time(),
+                        width=640, height=480, pose=pose, detections=[det],
+                    )  # fmt: skip
+                    await ws.send(protocol.pack_binary(meta, jpeg_frame))
+                next_at += period
+                await asyncio.sleep(max(0.0, next_at - time.monotonic()))
+            # Wait for the last acks before closing.
+            until = time.monotonic() + 15
+            while time.monotonic() < until and not set(mine) <= acked:
+                await asyncio.sleep(0.05)
+            reader.cancel()
 
-                    reader = asyncio.create_task(read_acks())
-                    period = 1.0 / args.detections_hz
-                    frame_every = max(1, round(args.detections_hz / max(args.frames_hz, 1e-6)))
-                    n = 0
-                    next_at = time.monotonic()
-                    while running:
-                        n += 1
-                        pose = protocol.Pose(
-                            roll_rad=0.01, pitch_rad=0.0, yaw_rad=0.5, altitude_m=25.0,
-                            lat_deg=47.0 + drone_id * 1e-3, lon_deg=8.0 + n * 1e-6, north_m=None, east_m=None,
-                        )  # fmt: skip
-                        det = protocol.Detection(x1=300, y1=200, x2=340, y2=280, score=0.8, detector="bench")
-                        s = protocol.Sighting(
-                            sighting_id=f"bench-{drone_id}-{n:08d}-{uuid.uuid4().hex[:6]}", drone_id=drone_id,
-                            frame_id=n, capture_time=time.time(), detection=det, pose=pose, has_snapshot=True,
-                        )  # fmt: skip
-                        send_times[s.sighting_id] = time.monotonic()
-                        sent.append(s.sighting_id)
-                        await ws.send(s.model_dump_json())
-                        snap = protocol.SightingSnapshot(sighting_id=s.sighting_id)
-                        await ws.send(protocol.pack_binary(snap, jpeg_snap))
-                        if n % frame_every == 0:
-                            meta = protocol.FrameMeta(
-                                drone_id=drone_id, frame_id=n, capture_time=time.time(),
-                                width=640, height=480, pose=pose, detections=[det],
-                            )  # fmt: skip
-                            await ws.send(protocol.pack_binary(meta, jpeg_frame))
-                        next_at += period
-                        await asyncio.sleep(max(0.0, next_at - time.monotonic()))
-                    # Wait for the last acks before closing.
-                    until = time.monotonic() + 15
-                    while (
-                        time.monotonic() < until
-                        and not {i for i in sent if i.startswith(f"bench-{drone_id}-")} <= acked
-                    ):
-                        await asyncio.sleep(0.05)
-                    reader.cancel()
-
-            async def browser(slow: bool) -> None:
-                seen: set[str] = set()
-                try:
-                    async with connect(f"{ws_url}/ws/live", max_size=None, max_queue=4) as ws:
-                        while running:
-                            try:
-                                raw = await asyncio.wait_for(ws.recv(), 1.0)
-                            except TimeoutError:
-                                continue
-                            if slow:
-                                await asyncio.sleep(1.0)
-                                continue
-                            if isinstance(raw, str) and raw.startswith('{"type":"sighting"'):
-                                sid = json.loads(raw)["data"]["id"]
-                                at = send_times.get(sid)
-                                if at is not None and sid not in seen:
-                                    seen.add(sid)
-                                    fanout_ms.append((time.monotonic() - at) * 1000)
-                except Exception as e:  # a slow client being cut off is expected
-                    if not slow:
-                        log.warning("fast browser disconnected: %r", e)
-
-            async def rest() -> None:
-                paths = [
-                    "/api/sightings?limit=50",
-                    "/api/drones",
-                    "/api/sightings?min_score=0.5&limit=20&sort=-score",
-                ]
-                i = 0
-                while running:
-                    started = time.monotonic()
-                    r = await http.get(paths[i % len(paths)])
-                    r.raise_for_status()
-                    rest_ms.append((time.monotonic() - started) * 1000)
-                    i += 1
-                    await asyncio.sleep(0.05)
-
-            async def watch_rss() -> None:
-                nonlocal peak_rss
-                while True:
-                    try:
-                        peak_rss = max(peak_rss, proc.memory_info().rss)
-                    except psutil.Error:
-                        return
-                    await asyncio.sleep(0.2)
-
-            rss_task = asyncio.create_task(watch_rss())
-            browsers = [asyncio.create_task(browser(i < args.slow_clients)) for i in range(args.clients)]
-            await asyncio.sleep(0.5)
-            before = sum(d["messages_received"] for d in (await http.get("/api/drones")).json())
-            sender.start()
-            started = time.monotonic()
-            agents = [asyncio.create_task(agent(i + 1)) for i in range(args.drones)]
-            rest_task = asyncio.create_task(rest())
-            await asyncio.sleep(args.duration)
-            running = False
-            elapsed = time.monotonic() - started
-            stop.set()
-            after = sum(d["messages_received"] for d in (await http.get("/api/drones")).json())
-            rest_task.cancel()
-            await asyncio.gather(*agents, return_exceptions=True)
-            acked_at = time.monotonic() - started
-            await asyncio.gather(*browsers, return_exceptions=True)
-            sender.join(2)
-            stored = (await http.get("/api/sightings", params={"limit": 1})).json()["total"]
-            rss_task.cancel()
-            with contextlib.suppress(OSError):
-                peak_rss = max(peak_rss, _vm_hwm(gcs.pid))
-        if stored < len(sent):
-            log.warning("ground station log:\n%s", (tmp / "gcs.log").read_text(errors="replace")[-4000:])
-        return {
-            "ingest_msgs_per_s": round((after - before) / elapsed, 1),
-            "sightings_per_s": round(len(acked) / acked_at, 1),
-            "rest_ms": {"p50": _percentile(rest_ms, 50), "p99": _percentile(rest_ms, 99)},
-            "fanout_ms": {"p50": _percentile(fanout_ms, 50), "p99": _percentile(fanout_ms, 99)},
-            "peak_rss_mb": round(peak_rss / 2**20, 1),
-            "sightings_lost": max(0, len(sent) - stored),
-            "sightings_unacknowledged": len(set(sent) - acked),
-            "sightings_sent": len(sent),
-            "rest_requests": len(rest_ms),
-            "fanout_samples": len(fanout_ms),
-        }
-    finally:
-        gcs.terminate()
+    async def browser(instance: _Instance, slow: bool) -> None:
+        seen: set[str] = set()
         try:
-            gcs.wait(15)
-        except subprocess.TimeoutExpired:
-            gcs.kill()
-            gcs.wait()
-        log_file.close()
+            async with connect(f"{instance.ws}/ws/live", max_size=None, max_queue=4) as ws:
+                while running:
+                    try:
+                        raw = await asyncio.wait_for(ws.recv(), 1.0)
+                    except TimeoutError:
+                        continue
+                    if slow:
+                        await asyncio.sleep(1.0)
+                        continue
+                    if isinstance(raw, str) and raw.startswith('{"type":"sighting"'):
+                        sid = json.loads(raw)["data"]["id"]
+                        at = send_times.get(sid)
+                        if at is not None and sid not in seen:
+                            seen.add(sid)
+                            fanout_ms.append((time.monotonic() - at) * 1000)
+        except Exception as e:  # a slow client being cut off is expected
+            if not slow:
+                log.warning("fast browser disconnected: %r", e)
+
+    async def rest(http: httpx.AsyncClient) -> None:
+        paths = [
+            "/api/sightings?limit=50",
+            "/api/drones",
+            "/api/sightings?min_score=0.5&limit=20&sort=-score",
+        ]
+        i = 0
+        while running:
+            started = time.monotonic()
+            r = await http.get(instances[i % len(instances)].url + paths[i % len(paths)])
+            r.raise_for_status()
+            rest_ms.append((time.monotonic() - started) * 1000)
+            i += 1
+            await asyncio.sleep(0.05)
+
+    async def watch_rss() -> None:
+        while True:
+            for instance in instances:
+                with contextlib.suppress(psutil.Error):
+                    instance.peak_rss = max(instance.peak_rss, instance.process.memory_info().rss)
+            await asyncio.sleep(0.2)
+
+    async def ingested(http: httpx.AsyncClient) -> int:
+        total = 0
+        for instance in instances:  # each instance counts the MAVLink of the drones it hears
+            total += sum(
+                d["messages_received"] for d in (await http.get(f"{instance.url}/api/drones")).json()
+            )
+        return total
+
+    stop = threading.Event()
+    sender = threading.Thread(
+        target=_send_mavlink,
+        args=(args, [home_of(i + 1).mavlink_port for i in range(drones)], stop),
+        daemon=True,
+    )
+    for instance in instances:
+        instance.peak_rss = 0
+    async with httpx.AsyncClient(timeout=10) as http:
+        rss_task = asyncio.create_task(watch_rss())
+        browsers = [
+            asyncio.create_task(browser(instances[i % len(instances)], i < args.slow_clients))
+            for i in range(args.clients)
+        ]
+        await asyncio.sleep(0.5)
+        before = await ingested(http)
+        cpu_before = [_cpu_s(instance.process) for instance in instances]
+        sender.start()
+        started = time.monotonic()
+        agents = [asyncio.create_task(agent(i + 1)) for i in range(drones)]
+        rest_task = asyncio.create_task(rest(http))
+        await asyncio.sleep(args.duration)
+        running = False
+        elapsed = time.monotonic() - started
+        cpu = [(_cpu_s(i.process) - c) / elapsed * 100 for i, c in zip(instances, cpu_before, strict=True)]
+        stop.set()
+        after = await ingested(http)
+        rest_task.cancel()
+        await asyncio.gather(*agents, return_exceptions=True)
+        acked_at = time.monotonic() - started
+        await asyncio.gather(*browsers, return_exceptions=True)
+        sender.join(2)
+        stored = 0
+        offset = 0
+        while True:  # the phase's own sightings in the database (ids carry the phase's tag)
+            page = (
+                await http.get(f"{instances[-1].url}/api/sightings", params={"limit": 1000, "offset": offset})
+            ).json()["items"]
+            stored += sum(1 for item in page if item["id"].startswith(f"{tag}-"))
+            offset += len(page)
+            if len(page) < 1000:
+                break
+        rss_task.cancel()
+        for instance in instances:
+            with contextlib.suppress(OSError):
+                instance.peak_rss = max(instance.peak_rss, _vm_hwm(instance.popen.pid))
+    if stored < len(sent):
+        for instance in instances:
+            log.warning("ground station log:\n%s", instance.log_tail())
+    return {
+        "ingest_msgs_per_s": round((after - before) / elapsed, 1),
+        "sightings_per_s": round(len(acked) / acked_at, 1),
+        "rest_ms": {"p50": _percentile(rest_ms, 50), "p99": _percentile(rest_ms, 99)},
+        "fanout_ms": {"p50": _percentile(fanout_ms, 50), "p99": _percentile(fanout_ms, 99)},
+        "peak_rss_mb": round(max(i.peak_rss for i in instances) / 2**20, 1),
+        "instances": [
+            {"cpu_percent": round(c, 1), "peak_rss_mb": round(i.peak_rss / 2**20, 1)}
+            for i, c in zip(instances, cpu, strict=True)
+        ],
+        "sightings_lost": max(0, len(sent) - stored),
+        "sightings_unacknowledged": len(set(sent) - acked),
+        "sightings_sent": len(sent),
+        "rest_requests": len(rest_ms),
+        "fanout_samples": len(fanout_ms),
+    }
+
+
+def _cpu_s(process: Any) -> float:
+    times = process.cpu_times()
+    return float(times.user + times.system)
 
 
 def _vm_hwm(pid: int) -> int:
@@ -321,15 +447,16 @@ def _vm_hwm(pid: int) -> int:
     return 0
 
 
-def _send_mavlink(args: argparse.Namespace, port: int, stop: Any) -> None:
-    """All drones' telemetry from one thread: ATTITUDE at --telemetry-hz, position 10 Hz, heartbeat 1 Hz."""
+def _send_mavlink(args: argparse.Namespace, ports: list[int], stop: Any) -> None:
+    """All drones' telemetry from one thread, drone i to ``ports[i]``: ATTITUDE at --telemetry-hz,
+    position 10 Hz, heartbeat 1 Hz."""
     import socket
 
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink.dialects.v20 import common as mavlink
 
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(args.drones)]
-    mavs = [mavlink.MAVLink(None, srcSystem=i + 1, srcComponent=1) for i in range(args.drones)]
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in ports]
+    mavs = [mavlink.MAVLink(None, srcSystem=i + 1, srcComponent=1) for i in range(len(ports))]
     period = 1.0 / args.telemetry_hz
     tick = 0
     next_at = time.monotonic()
@@ -351,7 +478,7 @@ def _send_mavlink(args: argparse.Namespace, port: int, stop: Any) -> None:
                     ).pack(mav)
                 )  # fmt: skip
             for packet in packets:
-                sock.sendto(packet, ("127.0.0.1", port))
+                sock.sendto(packet, ("127.0.0.1", ports[i]))
         tick += 1
         next_at += period
         time.sleep(max(0.0, next_at - time.monotonic()))
