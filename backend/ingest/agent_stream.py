@@ -21,6 +21,7 @@ from sqlalchemy.exc import InterfaceError, OperationalError
 
 from backend.auth.deps import agent_refusal, origin_allowed
 from backend.db import transaction
+from backend.live.hub import FRAME_KEY
 from backend.sightings import service
 from backend.sightings.schemas import SightingOut
 from backend.station import GroundStation, StreamCounters
@@ -124,7 +125,7 @@ def _publish_frame(station: GroundStation, header: protocol.FrameMeta, data: byt
     station.frame_sizes[header.drone_id] = (float(header.width), float(header.height))
     hub = station.hub
     # The browser gets the agent's own binary message: header (FrameMeta JSON) then the JPEG.
-    hub.publish(data, coalesce_key=f"frame:{header.drone_id}")
+    hub.publish(data, coalesce_key=f"{FRAME_KEY}{header.drone_id}")
     hub.publish_json(
         {
             "type": "detections",

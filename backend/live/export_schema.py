@@ -18,6 +18,7 @@ from backend.auth.schemas import SessionInfo
 from backend.coverage.schemas import CoverageSummary, SearchAreaOut
 from backend.drones.schemas import DroneLive
 from backend.flights.schemas import EventOut
+from backend.live.schemas import LiveWatch
 from backend.map.schemas import MapInfo, MapSelect
 from backend.params.schemas import ParamChangeOut, ParamOut, StepTest
 from backend.sightings.schemas import SightingOut, SightingPage, SightingReview
@@ -42,6 +43,7 @@ MODELS: tuple[type[BaseModel], ...] = (
     SessionInfo,
     MapInfo,
     MapSelect,
+    LiveWatch,
     CoverageSummary,
     SearchAreaOut,
 )
@@ -62,7 +64,9 @@ LIVE_MESSAGES: dict[str, str] = {
     "coverage": "CoverageSummary",
     "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, "
     "footprints: Footprint[]}",
+    "error": "{message: str}: a message the page sent was not understood (nothing changed)",
 }
+# The page may send LiveWatch ({type: "watch", frames: [drone, ...] | null}).
 
 
 def _enum(model: type[BaseModel], field: str) -> list[Any]:

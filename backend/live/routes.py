@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 from typing import Any
 
 from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
+from pydantic import ValidationError
 
 from backend.auth.deps import identify, origin_allowed
-from backend.live.hub import ClientTooSlowError, Message
+from backend.live.hub import ClientTooSlowError, Message, Outbox
+from backend.live.schemas import LiveWatch
 from backend.station import GroundStation
 
 log = logging.getLogger(__name__)
@@ -51,7 +54,7 @@ async def live(websocket: WebSocket) -> None:
             {"type": "snapshot", "data": {"drones": [d.model_dump() for d in station.registry.all_live()]}}
         )
         await websocket.send_json({"type": "status", "data": station.health()})
-        receiver = asyncio.create_task(_drain_incoming(websocket))
+        receiver = asyncio.create_task(_read_incoming(websocket, outbox))
         try:
             while not receiver.done():
                 getter = asyncio.create_task(outbox.get())
@@ -84,7 +87,20 @@ async def _send(websocket: WebSocket, message: Message) -> None:
         await websocket.send_json(message)
 
 
-async def _drain_incoming(websocket: WebSocket) -> None:
-    """The browser sends nothing yet; reading notices when it goes away."""
+async def _read_incoming(websocket: WebSocket, outbox: Outbox) -> None:
+    """What the page sends (which drones' video it shows); reading also notices when it goes away.
+    A message that is not one we know gets an ``error`` back and changes nothing."""
     while True:
-        await websocket.receive_text()
+        text = await websocket.receive_text()
+        try:
+            watch = LiveWatch.model_validate_json(text)
+        except ValidationError as e:
+            reason = e.errors()[0]["msg"] if e.errors() else "invalid"
+            log.info("ignored a live message from a browser: %s", reason)
+            outbox.put(_error(f"ignored your message: {reason}"), None)
+            continue
+        outbox.watch_frames(watch.frames)
+
+
+def _error(message: str) -> str:
+    return json.dumps({"type": "error", "data": {"message": message}})

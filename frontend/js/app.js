@@ -184,6 +184,9 @@ function onMessage(message) {
       if (id && id !== s.selectedSighting) store.update({ selectedSighting: id });
       return;
     }
+    case "error":
+      console.warn("the station did not understand a message:", message.data.message);
+      return;
     default:
   }
 }
@@ -367,8 +370,19 @@ async function loadSession() {
 
 function start() {
   socket = connectLive({ onMessage, onFrame, onState: (connection) => store.update({ connection }) });
+  watchedDrone = undefined;
+  watchSelectedDrone();
   loadSightings();
   loadMap();
+}
+
+// Video only of the drone on screen: the others' would cross the field link for nothing.
+let watchedDrone;
+function watchSelectedDrone() {
+  const id = store.state.selectedDrone;
+  if (!socket || id === watchedDrone) return;
+  watchedDrone = id;
+  socket.watch(id === null ? [] : [id]);
 }
 
 async function login({ username, password }) {
@@ -400,6 +414,7 @@ $("#logout").addEventListener("click", async () => {
 });
 window.addEventListener("hashchange", render);
 store.addEventListener("store:change", render);
+store.addEventListener("store:change", watchSelectedDrone);
 // Ages tick between messages, and a silent drone must visibly age.
 setInterval(render, 250);
 

@@ -5,11 +5,22 @@ import { parseFrame } from "./logic/frames.js";
 const MIN_RETRY_MS = 1000;
 const MAX_RETRY_MS = 10000;
 
-/** `handlers`: {onMessage(message), onFrame(frame), onState(state)}. Returns {close()}. */
+/**
+ * `handlers`: {onMessage(message), onFrame(frame), onState(state)}. Returns {watch(drones), close()}:
+ * `watch` names the drones whose video the page shows (null: every drone); it is sent again after
+ * each reconnect, so the station never streams video nobody looks at.
+ */
 export function connectLive(handlers, url = defaultUrl()) {
   let retryMs = MIN_RETRY_MS;
   let socket = null;
   let closed = false;
+  let watching = null;
+
+  function sendWatch() {
+    if (watching !== null && socket?.readyState === WebSocket.OPEN) {
+      socket.send(JSON.stringify({ type: "watch", frames: watching }));
+    }
+  }
 
   function open() {
     handlers.onState("connecting");
@@ -17,6 +28,7 @@ export function connectLive(handlers, url = defaultUrl()) {
     socket.binaryType = "arraybuffer";
     socket.addEventListener("open", () => {
       retryMs = MIN_RETRY_MS;
+      sendWatch();
       handlers.onState("open");
     });
     socket.addEventListener("message", (event) => {
@@ -44,6 +56,10 @@ export function connectLive(handlers, url = defaultUrl()) {
 
   open();
   return {
+    watch(drones) {
+      watching = drones;
+      sendWatch();
+    },
     close() {
       closed = true;
       socket?.close();

@@ -18,7 +18,8 @@ export const LIVE_MESSAGES = {
   "event": "EventOut",
   "map_select": "MapSelect",
   "coverage": "CoverageSummary",
-  "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, footprints: Footprint[]}"
+  "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, footprints: Footprint[]}",
+  "error": "{message: str}: a message the page sent was not understood (nothing changed)"
 };
 /** PID_TUNING axis number → the loop it reports (rate loops in rad/s, altitude in m). */
 export const PID_AXES = {"1": "roll", "2": "pitch", "3": "yaw", "15": "alt"};
@@ -1148,6 +1149,41 @@ export const SCHEMAS = {
       "detections"
     ],
     "title": "FrameMeta",
+    "type": "object"
+  },
+  "LiveWatch": {
+    "additionalProperties": false,
+    "description": "Which drones' video this page shows. Everything else (telemetry, sightings, events) is sent\nfor every drone; video is the bulk of the stream, and a page shows one feed at a time.",
+    "properties": {
+      "frames": {
+        "anyOf": [
+          {
+            "items": {
+              "maximum": 255,
+              "minimum": 1,
+              "type": "integer"
+            },
+            "maxItems": 255,
+            "type": "array"
+          },
+          {
+            "type": "null"
+          }
+        ],
+        "description": "drones whose frames to send; null: every drone (the default)",
+        "title": "Frames"
+      },
+      "type": {
+        "const": "watch",
+        "title": "Type",
+        "type": "string"
+      }
+    },
+    "required": [
+      "type",
+      "frames"
+    ],
+    "title": "LiveWatch",
     "type": "object"
   },
   "MapInfo": {

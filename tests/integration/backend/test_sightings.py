@@ -145,3 +145,36 @@ def test_frames_reach_browsers_as_binary_and_detections(client: TestClient) -> N
                     if data["type"] == "detections":
                         assert data["data"]["drone"] == 3 and len(data["data"]["detections"]) == 1
                         got_detections = True
+
+
+def test_a_page_gets_video_only_of_the_drones_it_watches(client: TestClient) -> None:
+    def frame(drone_id: int, frame_id: int) -> bytes:
+        meta = protocol.FrameMeta(
+            drone_id=drone_id, frame_id=frame_id, capture_time=time.time(), width=640, height=480,
+            pose=None, detections=[],
+        )  # fmt: skip
+        return protocol.pack_binary(meta, JPEG)
+
+    with client.websocket_connect("/ws/live") as live:
+        live.receive_json()
+        live.send_text("{not json")
+        live.send_text(json.dumps({"type": "watch", "frames": [0]}))  # no drone 0
+        errors = 0
+        while errors < 2:  # both answered with an error, the connection kept
+            message = live.receive()
+            if message.get("text") and json.loads(message["text"])["type"] == "error":
+                errors += 1
+        live.send_text(json.dumps({"type": "watch", "frames": [4]}))
+        with client.websocket_connect("/ws/agent") as agent:
+            time.sleep(0.2)  # the watch is read on the station's side first
+            for n in range(1, 4):
+                agent.send_bytes(frame(5, n))
+                agent.send_bytes(frame(4, n))
+            seen: list[tuple[int, int]] = []
+            while (4, 3) not in seen:
+                message = live.receive()
+                if message.get("bytes"):
+                    header, _jpeg = protocol.unpack_binary(message["bytes"])
+                    assert isinstance(header, protocol.FrameMeta)
+                    seen.append((header.drone_id, header.frame_id))
+            assert {d for d, _ in seen} == {4}, seen
