@@ -3,8 +3,9 @@
 Per database (SQLite, PostgreSQL): ``--instances`` ground stations on the one database (several
 share live events through Redis, as behind a load balancer), N drones each sending MAVLink
 telemetry over UDP to one instance and sightings, snapshots and frames over ``/ws/agent``; M
-browsers spread over the instances hold ``/ws/live`` open, some deliberately slow (they read one
-message a second); a REST client polls the sighting list of every instance throughout.
+browsers spread over the instances hold ``/ws/live`` open, each watching one drone's video as the
+page does, some deliberately slow (they read one message a second); a REST client polls the
+sighting list of every instance throughout.
 
 Reported per load phase: MAVLink messages/s ingested, sightings/s stored and acknowledged, REST
 p50/p99, fan-out delay (agent send → fast browser receipt of the stored sighting, on any instance)
@@ -44,6 +45,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames-hz", type=float, default=5.0, help="frames per drone per second (5)")
     parser.add_argument("--clients", type=int, default=50, help="browser WebSockets (default 50)")
     parser.add_argument("--slow-clients", type=int, default=10, help="of which slow readers (default 10)")
+    parser.add_argument(
+        "--client-procs", type=int, default=4, help="worker processes the browsers run in (default 4)"
+    )
     parser.add_argument("--duration", type=float, default=10.0, help="seconds of load per phase (10)")
     parser.add_argument(
         "--instances", type=int, default=1, help="ground station processes on one database (default 1)"
@@ -257,10 +261,8 @@ async def _phase(
 
     from drone_agent import protocol
 
-    send_times: dict[str, float] = {}
     acked: set[str] = set()
     sent: list[str] = []
-    fanout_ms: list[float] = []
     rest_ms: list[float] = []
     running = True
     jpeg_frame = os.urandom(20_000)
@@ -291,11 +293,11 @@ async def _phase(
                     lat_deg=47.0 + drone_id * 1e-3, lon_deg=8.0 + n * 1e-6, north_m=None, east_m=None,
                 )  # fmt: skip
                 det = protocol.Detection(x1=300, y1=200, x2=340, y2=280, score=0.8, detector="bench")
+                # The id carries the send time: browsers in other processes measure fan-out from it.
                 s = protocol.Sighting(
-                    sighting_id=f"{tag}-{drone_id}-{n:08d}-{uuid.uuid4().hex[:6]}", drone_id=drone_id,
+                    sighting_id=f"{tag}-{drone_id}-{n:08d}-{time.monotonic_ns()}", drone_id=drone_id,
                     frame_id=n, capture_time=time.time(), detection=det, pose=pose, has_snapshot=True,
                 )  # fmt: skip
-                send_times[s.sighting_id] = time.monotonic()
                 sent.append(s.sighting_id)
                 mine.append(s.sighting_id)
                 await ws.send(s.model_dump_json())
@@ -314,28 +316,6 @@ async def _phase(
             while time.monotonic() < until and not set(mine) <= acked:
                 await asyncio.sleep(0.05)
             reader.cancel()
-
-    async def browser(instance: _Instance, slow: bool) -> None:
-        seen: set[str] = set()
-        try:
-            async with connect(f"{instance.ws}/ws/live", max_size=None, max_queue=4) as ws:
-                while running:
-                    try:
-                        raw = await asyncio.wait_for(ws.recv(), 1.0)
-                    except TimeoutError:
-                        continue
-                    if slow:
-                        await asyncio.sleep(1.0)
-                        continue
-                    if isinstance(raw, str) and raw.startswith('{"type":"sighting"'):
-                        sid = json.loads(raw)["data"]["id"]
-                        at = send_times.get(sid)
-                        if at is not None and sid not in seen:
-                            seen.add(sid)
-                            fanout_ms.append((time.monotonic() - at) * 1000)
-        except Exception as e:  # a slow client being cut off is expected
-            if not slow:
-                log.warning("fast browser disconnected: %r", e)
 
     async def rest(http: httpx.AsyncClient) -> None:
         paths = [
@@ -377,10 +357,8 @@ async def _phase(
         instance.peak_rss = 0
     async with httpx.AsyncClient(timeout=10) as http:
         rss_task = asyncio.create_task(watch_rss())
-        browsers = [
-            asyncio.create_task(browser(instances[i % len(instances)], i < args.slow_clients))
-            for i in range(args.clients)
-        ]
+        browsers = _Browsers(args, instances, drones, tag)
+        await asyncio.to_thread(browsers.wait_ready)
         await asyncio.sleep(0.5)
         before = await ingested(http)
         cpu_before = [_cpu_s(instance.process) for instance in instances]
@@ -397,7 +375,7 @@ async def _phase(
         rest_task.cancel()
         await asyncio.gather(*agents, return_exceptions=True)
         acked_at = time.monotonic() - started
-        await asyncio.gather(*browsers, return_exceptions=True)
+        fanout_ms = await asyncio.to_thread(browsers.finish)
         sender.join(2)
         stored = 0
         offset = 0
@@ -432,6 +410,105 @@ async def _phase(
         "rest_requests": len(rest_ms),
         "fanout_samples": len(fanout_ms),
     }
+
+
+class _Browsers:
+    """The browser clients, in worker processes of their own: one Python process cannot read what
+    100 browsers receive, and a client that lags would be measured as the station's fan-out."""
+
+    def __init__(self, args: argparse.Namespace, instances: list[_Instance], drones: int, tag: str) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self.stop = ctx.Event()
+        self.results: Any = ctx.Queue()
+        procs = max(1, min(args.client_procs, args.clients))
+        # Client i: instance i mod N, slow if among the first --slow-clients, watching drone i mod D.
+        plan = [
+            (instances[i % len(instances)].ws, i < args.slow_clients, i % drones + 1)
+            for i in range(args.clients)
+        ]
+        self.workers = [
+            ctx.Process(
+                target=_browser_worker, args=(plan[k::procs], tag, self.stop, self.results), daemon=True
+            )
+            for k in range(procs)
+        ]
+        for worker in self.workers:
+            worker.start()
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        for _ in self.workers:
+            kind, _value = self.results.get(timeout=timeout_s)
+            if kind != "ready":
+                raise BenchUnavailableError(f"a browser worker failed: {_value}")
+
+    def finish(self) -> list[float]:
+        self.stop.set()
+        samples: list[float] = []
+        for _ in self.workers:
+            kind, value = self.results.get(timeout=60)
+            if kind == "samples":
+                samples += value
+            else:
+                log.warning("a browser worker failed: %s", value)
+        for worker in self.workers:
+            worker.join(10)
+        return samples
+
+
+def _browser_worker(plan: list[tuple[str, bool, int]], tag: str, stop: Any, results: Any) -> None:
+    """Runs in a worker process: these browsers until ``stop``; reports fan-out delays (ms) of the
+    phase's sightings, from the send time in each id (``time.monotonic`` is system-wide)."""
+    import asyncio
+
+    from websockets.asyncio.client import connect
+
+    samples: list[float] = []
+    prefix = f'"id":"{tag}-'
+
+    async def browser(url: str, slow: bool, watched: int, ready: asyncio.Event) -> None:
+        seen: set[str] = set()
+        try:
+            async with connect(f"{url}/ws/live", max_size=None, max_queue=4) as ws:
+                # As the page does: the video of the one drone on its screen, everything else of all.
+                await ws.send(json.dumps({"type": "watch", "frames": [watched]}))
+                ready.set()
+                while not stop.is_set():
+                    try:
+                        raw = await asyncio.wait_for(ws.recv(), 0.5)
+                    except TimeoutError:
+                        continue
+                    if slow:
+                        await asyncio.sleep(1.0)
+                        continue
+                    if isinstance(raw, str) and raw.startswith('{"type":"sighting"'):
+                        at = raw.find(prefix)
+                        if at < 0:
+                            continue
+                        sid = raw[at + 6 : raw.index('"', at + 6)]
+                        if sid not in seen:
+                            seen.add(sid)
+                            sent_ns = int(sid.rsplit("-", 1)[1])
+                            samples.append((time.monotonic_ns() - sent_ns) / 1e6)
+        except Exception as e:  # a slow client being cut off is expected
+            ready.set()
+            if not slow:
+                log.warning("fast browser disconnected: %r", e)
+
+    async def main() -> None:
+        readies = [asyncio.Event() for _ in plan]
+        tasks = [asyncio.create_task(browser(*p, r)) for p, r in zip(plan, readies, strict=True)]
+        await asyncio.wait_for(asyncio.gather(*(r.wait() for r in readies)), 30)
+        results.put(("ready", len(plan)))
+        await asyncio.gather(*tasks, return_exceptions=True)
+
+    try:
+        asyncio.run(main())
+    except Exception as e:
+        results.put(("error", repr(e)))
+        return
+    results.put(("samples", samples))
 
 
 def _cpu_s(process: Any) -> float:
