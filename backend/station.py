@@ -23,6 +23,7 @@ from backend.drones.state import DroneRegistry
 from backend.flights import service as flights_service
 from backend.flights.recorder import FlightRecorder
 from backend.ingest.mavlink_listener import MavlinkListener
+from backend.ingest.sighting_writer import SightingWriter
 from backend.ingest.telemetry import TelemetryIngest
 from backend.live.hub import LiveHub
 from backend.map.service import MapService
@@ -83,6 +84,7 @@ class GroundStation:
         self.frame_sizes: dict[int, tuple[float, float]] = {}
         self.agent_counters = StreamCounters()
         self.coverage = CoverageService(self.sessions, self.hub)
+        self.sighting_writer = SightingWriter(self)
         self.map = MapService(settings, self.hub, self.sessions)
         self._tasks: list[asyncio.Task[None]] = []
         # Several instances behind one address: live events shared through Redis (off without a URL).
@@ -141,6 +143,7 @@ class GroundStation:
             with contextlib.suppress(asyncio.CancelledError):
                 await task
         self._tasks.clear()
+        await self.sighting_writer.stop()
         if self.redis is not None:
             await self.redis.stop()
         await self.map.stop()

@@ -2,7 +2,8 @@
 
 Sightings are written first, then acknowledged by id, then broadcast: the agent forgets a sighting
 only once it is in the database. Under load, sightings that queue up while a write runs go into the
-next write together, so the database sees a few larger transactions instead of many small ones.
+next write together, and every connection's writes share the station's one
+:class:`~backend.ingest.sighting_writer.SightingWriter`: a few larger transactions, not many small.
 Updates of a raised sighting (more observations, a refined position) go the same way and are
 acknowledged by the sighting's id. Coverage footprints feed the ground station's searched-area
 grids (in memory) and go to the live hub as they come; the coverage summary is coalesced there.
@@ -17,13 +18,10 @@ import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from pydantic import ValidationError
-from sqlalchemy.exc import InterfaceError, OperationalError
 
 from backend.auth.deps import agent_refusal, origin_allowed
-from backend.db import transaction
+from backend.ingest.sighting_writer import Durable
 from backend.live.hub import FRAME_KEY
-from backend.sightings import service
-from backend.sightings.schemas import SightingOut
 from backend.station import GroundStation, StreamCounters
 from drone_agent import protocol
 
@@ -32,11 +30,7 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 MAX_BATCH = 200
-RETRY_MIN_S = 0.2
-RETRY_MAX_S = 5.0
 QUEUE_LIMIT = 1000
-
-Durable = protocol.Sighting | protocol.SightingUpdate
 
 
 @router.websocket("/ws/agent")
@@ -164,7 +158,7 @@ async def _write(
             item = queue.get_nowait()
         if not batch and not snapshots:
             continue
-        changed, attached = await _store_retrying(station, batch, snapshots)
+        changed, attached = await station.sighting_writer.store(batch, snapshots)
         station.agent_counters.sightings += len(batch)
         if batch:
             ack = protocol.Ack(sighting_ids=list(dict.fromkeys(s.sighting_id for s in batch)))
@@ -174,41 +168,3 @@ async def _write(
             station.hub.publish_json({"type": "sighting", "data": out.model_dump(mode="json")})
         for sighting_id in attached:
             log.debug("snapshot stored for sighting %s", sighting_id)
-
-
-async def _store_retrying(
-    station: GroundStation, batch: list[Durable], snapshots: list[tuple[str, bytes]]
-) -> tuple[list[SightingOut], list[str]]:
-    """While the database is unreachable, ingest pauses and retries (the queue fills, reading stops,
-    the agent keeps its unacknowledged sightings); nothing is acknowledged before it is stored."""
-    delay = RETRY_MIN_S
-    while True:
-        try:
-            return await asyncio.to_thread(_store, station, batch, snapshots)
-        except (OperationalError, InterfaceError) as e:
-            station.database_ok = False
-            log.warning("database unreachable (%s); retrying in %.1f s", type(e.orig or e).__name__, delay)
-            await asyncio.sleep(delay)
-            delay = min(RETRY_MAX_S, delay * 2)
-
-
-def _store(
-    station: GroundStation, batch: list[Durable], snapshots: list[tuple[str, bytes]]
-) -> tuple[list[SightingOut], list[str]]:
-    sightings = [s for s in batch if isinstance(s, protocol.Sighting)]
-    updates = [u for u in batch if isinstance(u, protocol.SightingUpdate)]
-    with transaction(station.sessions) as session:
-        ids = service.ingest(
-            session, sightings, station.geolocator, station.frame_size, station.recorder.flight_of
-        )
-        # After the inserts: an update in the same batch as its sighting finds it.
-        ids += service.apply_updates(session, updates)
-        attached = []
-        for sighting_id, jpeg in snapshots:
-            if service.attach_snapshot(session, sighting_id, jpeg):
-                attached.append(sighting_id)
-            else:
-                log.warning("snapshot for unknown sighting %s dropped", sighting_id)
-        session.flush()
-        changed = dict.fromkeys([*ids, *attached])
-        return [service.to_out(r) for r in service.get_many(session, list(changed))], attached
