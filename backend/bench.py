@@ -9,9 +9,10 @@ sighting list of every instance throughout.
 
 Reported per load phase: MAVLink messages/s ingested, sightings/s stored and acknowledged, REST
 p50/p99, fan-out delay (agent send → fast browser receipt of the stored sighting, on any instance)
-p50/p99, CPU and peak RSS per instance, and sightings lost (sent but not in the database at the
-end: must be 0). ``--curve 1,5,10,20`` runs one phase per drone count on the same stations and
-reports how each figure grows; the top-level figures are the last phase's.
+p50/p99, the agents' wait for an acknowledgement (stored) p50/p99, CPU and peak RSS per
+instance, and sightings lost (sent but not in the database at the end: must be 0).
+``--curve 1,5,10,20`` runs one phase per drone count on the same stations and reports how each
+figure grows; the top-level figures are the last phase's.
 """
 
 from __future__ import annotations
@@ -262,6 +263,7 @@ async def _phase(
     from drone_agent import protocol
 
     acked: set[str] = set()
+    ack_ms: list[float] = []
     sent: list[str] = []
     rest_ms: list[float] = []
     running = True
@@ -278,7 +280,11 @@ async def _phase(
 
             async def read_acks() -> None:
                 async for raw in ws:
-                    acked.update(protocol.Ack.model_validate_json(raw).sighting_ids)
+                    now_ns = time.monotonic_ns()
+                    for sid in protocol.Ack.model_validate_json(raw).sighting_ids:
+                        if sid not in acked:
+                            acked.add(sid)
+                            ack_ms.append((now_ns - int(sid.rsplit("-", 1)[1])) / 1e6)
 
             reader = asyncio.create_task(read_acks())
             period = 1.0 / args.detections_hz
@@ -399,6 +405,7 @@ async def _phase(
         "sightings_per_s": round(len(acked) / acked_at, 1),
         "rest_ms": {"p50": _percentile(rest_ms, 50), "p99": _percentile(rest_ms, 99)},
         "fanout_ms": {"p50": _percentile(fanout_ms, 50), "p99": _percentile(fanout_ms, 99)},
+        "ack_ms": {"p50": _percentile(ack_ms, 50), "p99": _percentile(ack_ms, 99)},
         "peak_rss_mb": round(max(i.peak_rss for i in instances) / 2**20, 1),
         "instances": [
             {"cpu_percent": round(c, 1), "peak_rss_mb": round(i.peak_rss / 2**20, 1)}

@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from backend.auth.deps import agent_refusal, origin_allowed
 from backend.ingest.sighting_writer import Durable
-from backend.live.hub import FRAME_KEY
+from backend.live.hub import DETECTIONS_KEY, FRAME_KEY
 from backend.station import GroundStation, StreamCounters
 from drone_agent import protocol
 
@@ -132,7 +132,7 @@ def _publish_frame(station: GroundStation, header: protocol.FrameMeta, data: byt
                 "detections": [d.model_dump() for d in header.detections],
             },
         },
-        coalesce_key=f"detections:{header.drone_id}",
+        coalesce_key=f"{DETECTIONS_KEY}{header.drone_id}",
     )
 
 

@@ -21,6 +21,8 @@ log = logging.getLogger(__name__)
 # A dict (sent as JSON), a str already encoded as JSON, or bytes (a binary frame).
 Message = dict[str, Any] | str | bytes
 FRAME_KEY = "frame:"  # the coalescing key of drone N's video is frame:N
+DETECTIONS_KEY = "detections:"  # and of the boxes in that video, detections:N
+_VIDEO = (FRAME_KEY, DETECTIONS_KEY)
 
 
 class ClientTooSlowError(Exception):
@@ -35,22 +37,20 @@ class Outbox:
     _ready: asyncio.Event = field(default_factory=asyncio.Event)
     overflowed: bool = False
     coalesced_away: int = 0
-    # Video only of these drones (``frame:ID`` keys); None: every drone's.
-    frame_keys: frozenset[str] | None = None
+    # Video (frames and their detections) only of these drones' keys; None: every drone's.
+    video_keys: frozenset[str] | None = None
 
     def watch_frames(self, drones: list[int] | None) -> None:
-        self.frame_keys = None if drones is None else frozenset(f"{FRAME_KEY}{d}" for d in drones)
-        if self.frame_keys is not None:
-            for key in [k for k in self._coalesced if k.startswith(FRAME_KEY) and k not in self.frame_keys]:
-                del self._coalesced[key]
+        self.video_keys = None if drones is None else frozenset(f"{p}{d}" for p in _VIDEO for d in drones)
+        for key in [k for k in self._coalesced if not self._wanted(k)]:
+            del self._coalesced[key]
+
+    def _wanted(self, coalesce_key: str) -> bool:
+        keys = self.video_keys
+        return keys is None or coalesce_key in keys or not coalesce_key.startswith(_VIDEO)
 
     def put(self, message: Message, coalesce_key: str | None) -> None:
-        if (
-            self.frame_keys is not None
-            and coalesce_key is not None
-            and coalesce_key.startswith(FRAME_KEY)
-            and coalesce_key not in self.frame_keys
-        ):
+        if coalesce_key is not None and not self._wanted(coalesce_key):
             return
         if coalesce_key is None:
             if len(self._durable) >= self.max_durable:

@@ -10,12 +10,14 @@ DroneNumber = Annotated[int, Field(ge=1, le=255)]
 
 
 class LiveWatch(BaseModel):
-    """Which drones' video this page shows. Everything else (telemetry, sightings, events) is sent
-    for every drone; video is the bulk of the stream, and a page shows one feed at a time."""
+    """Which drones' video this page shows: their frames and ``detections`` messages are sent, other
+    drones' not. Everything else (telemetry, sightings, events) is sent for every drone; video is
+    the bulk of the stream, and a page shows one feed at a time."""
 
     model_config = ConfigDict(extra="forbid")
 
     type: Literal["watch"]
     frames: list[DroneNumber] | None = Field(
-        description="drones whose frames to send; null: every drone (the default)", max_length=255
+        description="drones whose frames and detections to send; null: every drone (the default)",
+        max_length=255,
     )

@@ -1153,7 +1153,7 @@ export const SCHEMAS = {
   },
   "LiveWatch": {
     "additionalProperties": false,
-    "description": "Which drones' video this page shows. Everything else (telemetry, sightings, events) is sent\nfor every drone; video is the bulk of the stream, and a page shows one feed at a time.",
+    "description": "Which drones' video this page shows: their frames and ``detections`` messages are sent, other\ndrones' not. Everything else (telemetry, sightings, events) is sent for every drone; video is\nthe bulk of the stream, and a page shows one feed at a time.",
     "properties": {
       "frames": {
         "anyOf": [
@@ -1170,7 +1170,7 @@ export const SCHEMAS = {
             "type": "null"
           }
         ],
-        "description": "drones whose frames to send; null: every drone (the default)",
+        "description": "drones whose frames and detections to send; null: every drone (the default)",
         "title": "Frames"
       },
       "type": {

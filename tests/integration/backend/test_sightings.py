@@ -171,10 +171,13 @@ def test_a_page_gets_video_only_of_the_drones_it_watches(client: TestClient) -> 
                 agent.send_bytes(frame(5, n))
                 agent.send_bytes(frame(4, n))
             seen: list[tuple[int, int]] = []
-            while (4, 3) not in seen:
+            boxes_of: set[int] = set()
+            while (4, 3) not in seen or not boxes_of:
                 message = live.receive()
                 if message.get("bytes"):
                     header, _jpeg = protocol.unpack_binary(message["bytes"])
                     assert isinstance(header, protocol.FrameMeta)
                     seen.append((header.drone_id, header.frame_id))
-            assert {d for d, _ in seen} == {4}, seen
+                elif message.get("text") and (data := json.loads(message["text"]))["type"] == "detections":
+                    boxes_of.add(data["data"]["drone"])
+            assert {d for d, _ in seen} == {4} and boxes_of == {4}, (seen, boxes_of)
