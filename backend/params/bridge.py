@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from backend.ingest.mavlink_listener import MavlinkListener, mavlink
-from drone_agent.link.param_wire import INT_TYPES, decode_param, encode_param
+from drone_agent.link.param_wire import INT_TYPES, INT_WIRE_MAX, INT_WIRE_MIN, decode_param, encode_param
 
 # How long to wait, after a refusal, for the STATUSTEXT that says why.
 REASON_GRACE_S = 0.5
@@ -189,9 +189,13 @@ class ParamBridge:
             before = self._drone(drone_id).values.get(name)
         old = None if before is None else before.value
         param_type = mavlink.MAV_PARAM_TYPE_REAL32 if before is None else before.type
+        is_int = param_type in INT_TYPES
+        if is_int and (value != int(value) or not INT_WIRE_MIN <= value <= INT_WIRE_MAX):
+            # Refused here, not sent: the drone could not even read it (see param_wire).
+            return SetResult("refused", old, old, f"{name} is an integer parameter; {value:g} is not one")
         since = time.monotonic()
         for _ in range(1 + self.retries):
-            wire, wire_type = encode_param(value, is_int=param_type in INT_TYPES)
+            wire, wire_type = encode_param(value, is_int=is_int)
             msg = self._mav().param_set_encode(drone_id, 1, name.encode(), wire, wire_type)
             self.listener.send_to(drone_id, msg)
             answer = await self._wait(drone_id, _answer_to(name), self.timeout_s)

@@ -4,6 +4,10 @@ The message carries a float32. Integer parameters are sent *bytewise* (the int32
 as MAVSDK and QGroundControl read them from an autopilot that announces
 ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``; a plain float cast would garble any integer above 2^24
 and every flag set.
+
+Not every int32 survives a float API: the bit patterns of float NaNs (integers from 2^31 - 2^23 + 1
+up, and below -2^22) can come back as another NaN, since converting a float32 NaN to a double and
+back may change it. Integer parameters therefore stay within ``INT_WIRE_MIN..INT_WIRE_MAX``.
 """
 
 from __future__ import annotations
@@ -31,9 +35,17 @@ INT_TYPES = frozenset(
 )
 
 
+INT_WIRE_MIN = -(2**22)  # 0xFFC00000: the last negative pattern that is not a NaN
+INT_WIRE_MAX = 0x7F800000  # +infinity's pattern; above it, NaNs
+
+
 def encode_param(value: float, is_int: bool) -> tuple[float, int]:
     """The float that goes on the wire and its MAV_PARAM_TYPE."""
     if is_int:
+        if not INT_WIRE_MIN <= value <= INT_WIRE_MAX:
+            raise ValueError(
+                f"{value:g} cannot travel bytewise in a float: outside {INT_WIRE_MIN}..{INT_WIRE_MAX}"
+            )
         (as_float,) = struct.unpack("<f", struct.pack("<i", int(value)))
         return float(as_float), MAV_PARAM_TYPE_INT32
     return float(value), MAV_PARAM_TYPE_REAL32

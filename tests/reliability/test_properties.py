@@ -1,9 +1,11 @@
 """Property-based tests of the parsers and validators that face the outside: the agent's binary
-stream header, the Redis bridge's envelope, parameter validation, and the settings' bounds."""
+stream header and text messages, a page's messages, the Redis bridge's envelope, MAVLink datagrams
+at the ground station, parameter validation and wire encoding, and the settings' bounds."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import struct
 
@@ -12,9 +14,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
+from backend.ingest.mavlink_listener import MavlinkListener
 from backend.live import redis_bridge
+from backend.live.schemas import LiveWatch
 from backend.settings import GcsSettings
 from drone_agent import protocol
+from drone_agent.link.param_wire import INT_WIRE_MAX, INT_WIRE_MIN, decode_param, encode_param
 from drone_agent.link.params import PARAMETERS, ParamStore
 
 FAST = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -115,3 +120,71 @@ def test_settings_bounds_hold(port: int, link_timeout_s: float) -> None:
 def test_instance_id_is_a_plain_name(bad: str) -> None:
     with pytest.raises(ValidationError):
         GcsSettings.model_validate({"instance_id": bad, "data_dir": "unused"})
+
+
+# JSON-ish values: what a broken or hostile peer could put in a text message.
+_json = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text(max_size=20),
+    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=12), inner, max_size=6),
+    max_leaves=20,
+)
+_message_types = st.sampled_from(["hello", "sighting", "sighting_update", "coverage", "watch", "x", ""])
+
+
+@FAST
+@given(st.one_of(st.text(max_size=300), _json.map(json.dumps)), _message_types, _json)
+def test_agent_text_messages_parse_or_raise_validation_errors(text: str, kind: str, data: object) -> None:
+    for candidate in (text, json.dumps({"type": kind, **(data if isinstance(data, dict) else {})})):
+        with contextlib.suppress(ValidationError):
+            parsed = protocol.agent_text.validate_json(candidate)
+            assert isinstance(parsed, protocol._Message)
+
+
+@FAST
+@given(st.one_of(st.text(max_size=200), _json.map(json.dumps)), _json)
+def test_page_messages_parse_or_raise_validation_errors(text: str, frames: object) -> None:
+    for candidate in (text, json.dumps({"type": "watch", "frames": frames})):
+        try:
+            watch = LiveWatch.model_validate_json(candidate)
+        except ValidationError:
+            continue
+        assert watch.frames is None or all(1 <= d <= 255 for d in watch.frames)
+
+
+@FAST
+@given(st.integers(min_value=INT_WIRE_MIN, max_value=INT_WIRE_MAX))
+def test_integer_params_round_trip_bytewise(value: int) -> None:
+    wire, param_type = encode_param(float(value), is_int=True)
+    assert decode_param(wire, param_type) == float(value)
+
+
+@FAST
+@given(
+    st.integers(min_value=-(2**31), max_value=2**31 - 1).filter(
+        lambda v: not INT_WIRE_MIN <= v <= INT_WIRE_MAX
+    )
+)
+def test_integers_that_would_be_nans_on_the_wire_are_refused(value: int) -> None:
+    with pytest.raises(ValueError, match="cannot travel bytewise"):
+        encode_param(float(value), is_int=True)
+
+
+def test_every_integer_parameter_fits_the_wire() -> None:
+    for p in PARAMETERS:
+        if p.type.name == "INT":
+            assert INT_WIRE_MIN <= p.minimum <= p.maximum <= INT_WIRE_MAX, p.id
+
+
+@FAST
+@given(st.floats(width=32, allow_nan=False))
+def test_real_params_round_trip(value: float) -> None:
+    wire, param_type = encode_param(value, is_int=False)
+    assert decode_param(wire, param_type) == value
+
+
+@FAST
+@given(st.binary(max_size=600))
+def test_ground_station_datagram_parser_never_raises(data: bytes) -> None:
+    listener = MavlinkListener("udpin:127.0.0.1:0", on_message=lambda _m: None)
+    messages = listener._parse(data)
+    assert isinstance(messages, list)
