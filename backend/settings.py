@@ -26,6 +26,9 @@ class GcsSettings(LayeredSettings):
     mavlink: str = Field("udpin:0.0.0.0:14550", description="where MAVLink from the drones arrives")
     link_timeout_s: float = Field(3.0, gt=0, le=60, description="heartbeat age after which a link is lost")
     frontend_dir: Path | None = Field(None, description="serve the browser app from here (default: bundled)")
+    live_rate_hz: float = Field(
+        10.0, gt=0, le=50, description="drone state pushed to each browser per drone per second (at most)"
+    )
     telemetry_sample_interval_s: float = Field(
         0.2, gt=0, le=60, description="one stored telemetry sample per drone per this interval"
     )

@@ -76,7 +76,9 @@ class GroundStation:
             settings.telemetry_sample_interval_s,
             self.hub.publish_json,
         )
-        self.ingest = TelemetryIngest(self.registry, self.hub, self.sessions, self.recorder, self.bridge)
+        self.ingest = TelemetryIngest(
+            self.registry, self.hub, self.sessions, self.recorder, self.bridge, settings.live_rate_hz
+        )
         self.geolocator = Geolocator(
             settings.camera_hfov_deg, settings.camera_vfov_deg, settings.position_sigma_m
         )

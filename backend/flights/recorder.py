@@ -142,6 +142,11 @@ class FlightRecorder:
                 log.exception("writing the flight log failed; logging stops for flight %d", current.flight_id)
                 current.tlog = None
 
+    def wants_sample(self, drone_id: int) -> bool:
+        """Whether :meth:`sample` would keep a sample of this drone now (cheap: no state built)."""
+        last = self._last_sample.get(drone_id)
+        return last is None or self.clock() - last >= self.sample_interval_s
+
     def sample(self, live: DroneLive) -> None:
         """Keep one sample per interval; flush the batch about once a second."""
         now = self.clock()

@@ -1,9 +1,16 @@
-"""Turns MAVLink messages into drone state, flights, database rows and live events."""
+"""Turns MAVLink messages into drone state, flights, database rows and live events.
+
+A drone's state goes to the browsers at most ``live_rate_hz`` times a second (attitude arrives at
+25–50 Hz per drone: every message to every browser would cost more than it shows). The newest state
+always goes out: at the next message after the interval, or from the periodic link check.
+"""
 
 from __future__ import annotations
 
 import logging
 import math
+import time
+from collections.abc import Callable
 from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
@@ -33,13 +40,19 @@ class TelemetryIngest:
         sessions: sessionmaker[Session],
         recorder: FlightRecorder,
         bridge: ParamBridge,
+        live_rate_hz: float = 10.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.registry = registry
         self.hub = hub
         self.sessions = sessions
         self.recorder = recorder
         self.bridge = bridge
+        self.live_interval_s = 1.0 / live_rate_hz
+        self.clock = clock
         self._system_status: dict[int, int] = {}
+        self._published_at: dict[int, float] = {}
+        self._unpublished: set[int] = set()
 
     def handle(self, msg: Any) -> None:
         system_id = msg.get_srcSystem()
@@ -94,7 +107,18 @@ class TelemetryIngest:
         else:
             self.registry.other_message(system_id)
             return
-        self.publish_drone(system_id)
+        self._state_changed(system_id)
+
+    def _state_changed(self, system_id: int) -> None:
+        last = self._published_at.get(system_id)
+        if last is None or self.clock() - last >= self.live_interval_s:
+            self.publish_drone(system_id)
+        else:
+            self._unpublished.add(system_id)
+            if self.recorder.wants_sample(system_id):
+                live = self.registry.live(system_id)
+                if live is not None:
+                    self.recorder.sample(live)
 
     def _heartbeat(self, system_id: int, msg: Any) -> None:
         armed = bool(msg.base_mode & 128)  # MAV_MODE_FLAG_SAFETY_ARMED
@@ -154,6 +178,8 @@ class TelemetryIngest:
         self.hub.publish_json({"type": "pid", "data": data}, coalesce_key=f"pid:{system_id}:{msg.axis}")
 
     def publish_drone(self, system_id: int) -> None:
+        self._published_at[system_id] = self.clock()
+        self._unpublished.discard(system_id)
         live = self.registry.live(system_id)
         if live is not None:
             self.hub.publish_json(
@@ -169,4 +195,7 @@ class TelemetryIngest:
             self.recorder.link_lost(system_id)
             self.registry.set_flight(system_id, None)
             self.publish_drone(system_id)
+        for system_id in list(self._unpublished):  # a drone that fell silent after a change
+            if self.clock() - self._published_at.get(system_id, 0.0) >= self.live_interval_s:
+                self.publish_drone(system_id)
         self.recorder.flush_if_due()
