@@ -477,7 +477,7 @@ def _browser_worker(plan: list[tuple[str, bool, int]], tag: str, stop: Any, resu
     async def browser(url: str, slow: bool, watched: int, ready: asyncio.Event) -> None:
         seen: set[str] = set()
         try:
-            async with connect(f"{url}/ws/live", max_size=None, max_queue=4) as ws:
+            async with connect(f"{url}/ws/live?batch=1", max_size=None, max_queue=4) as ws:
                 # As the page does: the video of the one drone on its screen, everything else of all.
                 await ws.send(json.dumps({"type": "watch", "frames": [watched]}))
                 ready.set()
@@ -489,15 +489,19 @@ def _browser_worker(plan: list[tuple[str, bool, int]], tag: str, stop: Any, resu
                     if slow:
                         await asyncio.sleep(1.0)
                         continue
-                    if isinstance(raw, str) and raw.startswith('{"type":"sighting"'):
-                        at = raw.find(prefix)
-                        if at < 0:
-                            continue
-                        sid = raw[at + 6 : raw.index('"', at + 6)]
+                    if not isinstance(raw, str):
+                        continue
+                    now_ns = time.monotonic_ns()
+                    # Each sighting of this phase, alone or in a batch: its id is the only string
+                    # "id" that starts with the phase's tag.
+                    at = raw.find(prefix)
+                    while at >= 0:
+                        end = raw.index('"', at + 6)
+                        sid = raw[at + 6 : end]
                         if sid not in seen:
                             seen.add(sid)
-                            sent_ns = int(sid.rsplit("-", 1)[1])
-                            samples.append((time.monotonic_ns() - sent_ns) / 1e6)
+                            samples.append((now_ns - int(sid.rsplit("-", 1)[1])) / 1e6)
+                        at = raw.find(prefix, end)
         except Exception as e:  # a slow client being cut off is expected
             ready.set()
             if not slow:

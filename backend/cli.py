@@ -70,7 +70,13 @@ def serve(settings: GcsSettings, on_ready: Callable[[], None] | None = None) -> 
     station.open()
     sock = bind_tcp(settings.host, settings.port)
     app = create_app(station)
-    config = uvicorn.Config(app, log_level="info", lifespan="on", ws_ping_interval=10, ws_ping_timeout=10)
+    # No per-message deflate: it compressed every message once per browser (the same message
+    # again for each), JPEG frames included, which do not compress; it took half the event loop's
+    # time under load.
+    config = uvicorn.Config(
+        app, log_level="info", lifespan="on", ws_ping_interval=10, ws_ping_timeout=10,
+        ws_per_message_deflate=False,
+    )  # fmt: skip
     server = uvicorn.Server(config)
     log.info("ground station on http://%s:%d", settings.host, settings.port)
     if on_ready is not None:

@@ -65,6 +65,7 @@ LIVE_MESSAGES: dict[str, str] = {
     "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, "
     "footprints: Footprint[]}",
     "error": "{message: str}: a message the page sent was not understood (nothing changed)",
+    "batch": "message[]: several of the above at once (only to a client that connected with ?batch=1)",
 }
 # The page may send LiveWatch ({type: "watch", frames: [drone, ...] | null}).
 

@@ -76,6 +76,14 @@ class Outbox:
             self._ready.clear()
             await self._ready.wait()
 
+    async def get_many(self, limit: int) -> list[Message]:
+        """Everything ready, up to ``limit`` (at least one: waits for it), durable messages first."""
+        first = await self.get()
+        out = [first]
+        while len(out) < limit and (self._durable or self._coalesced):
+            out.append(self._durable.popleft() if self._durable else self._coalesced.popitem(last=False)[1])
+        return out
+
     async def get_with_key(self) -> tuple[Message, str | None]:
         """Like :meth:`get`, with the coalescing key (None: durable); for relays to other instances."""
         while True:

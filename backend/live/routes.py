@@ -22,6 +22,7 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 SEND_TIMEOUT_S = 5.0
+BATCH_LIMIT = 200
 
 
 @router.get("/api/health", tags=["live"], responses={503: {"description": "degraded"}})
@@ -46,6 +47,10 @@ async def live(websocket: WebSocket) -> None:
     if operator is None:
         await websocket.close(code=1008, reason="log in first")
         return
+    # A client that asks for batches (``?batch=1``: the page does) gets the JSON messages that are
+    # ready at once in one {"type": "batch", "data": [...]}: under load, one WebSocket message
+    # instead of dozens, for the station and for the field link.
+    batching = websocket.query_params.get("batch") == "1"
     await websocket.accept()
     outbox = station.hub.connect()
     try:
@@ -57,13 +62,13 @@ async def live(websocket: WebSocket) -> None:
         receiver = asyncio.create_task(_read_incoming(websocket, outbox))
         try:
             while not receiver.done():
-                getter = asyncio.create_task(outbox.get())
+                getter = asyncio.create_task(outbox.get_many(BATCH_LIMIT if batching else 1))
                 done, _ = await asyncio.wait({getter, receiver}, return_when=asyncio.FIRST_COMPLETED)
                 if getter not in done:
                     getter.cancel()
                     break
                 # A client that stops reading must not hold its sender forever.
-                await asyncio.wait_for(_send(websocket, getter.result()), SEND_TIMEOUT_S)
+                await asyncio.wait_for(_send_all(websocket, getter.result()), SEND_TIMEOUT_S)
         finally:
             receiver.cancel()
             with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect):
@@ -78,13 +83,18 @@ async def live(websocket: WebSocket) -> None:
         station.hub.disconnect(outbox)
 
 
-async def _send(websocket: WebSocket, message: Message) -> None:
-    if isinstance(message, bytes):
-        await websocket.send_bytes(message)
-    elif isinstance(message, str):
-        await websocket.send_text(message)
-    else:
-        await websocket.send_json(message)
+async def _send_all(websocket: WebSocket, messages: list[Message]) -> None:
+    """Binary frames one by one; JSON messages together as a batch when there are several."""
+    texts: list[str] = []
+    for message in messages:
+        if isinstance(message, bytes):
+            await websocket.send_bytes(message)
+        else:
+            texts.append(message if isinstance(message, str) else json.dumps(message, separators=(",", ":")))
+    if len(texts) == 1:
+        await websocket.send_text(texts[0])
+    elif texts:
+        await websocket.send_text('{"type":"batch","data":[' + ",".join(texts) + "]}")
 
 
 async def _read_incoming(websocket: WebSocket, outbox: Outbox) -> None:

@@ -1,5 +1,6 @@
 // The one WebSocket to the ground station, with throttled reconnect (1 s doubling to 10 s).
-// Text messages are JSON {type, data}; binary ones are frames (see logic/frames.js).
+// Text messages are JSON {type, data} (several at once in a {type: "batch", data: [...]});
+// binary ones are frames (see logic/frames.js).
 import { parseFrame } from "./logic/frames.js";
 
 const MIN_RETRY_MS = 1000;
@@ -44,7 +45,9 @@ export function connectLive(handlers, url = defaultUrl()) {
         console.warn("ignored a live message that is not JSON");
         return;
       }
-      handlers.onMessage(message);
+      // Under load the station sends what is ready together (we ask for it with ?batch=1).
+      if (message.type === "batch") for (const m of message.data) handlers.onMessage(m);
+      else handlers.onMessage(message);
     });
     socket.addEventListener("close", () => {
       handlers.onState("closed");
@@ -69,5 +72,5 @@ export function connectLive(handlers, url = defaultUrl()) {
 
 function defaultUrl() {
   const scheme = location.protocol === "https:" ? "wss:" : "ws:";
-  return `${scheme}//${location.host}/ws/live`;
+  return `${scheme}//${location.host}/ws/live?batch=1`;
 }

@@ -59,3 +59,13 @@ test("nothing is sent before the page says what it watches", () => {
   socket.fire("open");
   assert.deepEqual(socket.sent, []);
 });
+
+test("a batch is handed over as its messages, in order", () => {
+  const got = [];
+  connectLive({ onMessage: (m) => got.push(m.type), onFrame() {}, onState() {} }, "ws://x/ws/live?batch=1");
+  const socket = FakeSocket.made.at(-1);
+  socket.fire("open");
+  socket.fire("message", { data: JSON.stringify({ type: "batch", data: [{ type: "sighting" }, { type: "drone" }] }) });
+  socket.fire("message", { data: JSON.stringify({ type: "link", data: {} }) });
+  assert.deepEqual(got, ["sighting", "drone", "link"]);
+});

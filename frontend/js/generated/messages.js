@@ -19,7 +19,8 @@ export const LIVE_MESSAGES = {
   "map_select": "MapSelect",
   "coverage": "CoverageSummary",
   "footprints": "{drone: int, flight_id: int | null, home: {lat_deg, lon_deg, alt_m} | null, footprints: Footprint[]}",
-  "error": "{message: str}: a message the page sent was not understood (nothing changed)"
+  "error": "{message: str}: a message the page sent was not understood (nothing changed)",
+  "batch": "message[]: several of the above at once (only to a client that connected with ?batch=1)"
 };
 /** PID_TUNING axis number → the loop it reports (rate loops in rad/s, altitude in m). */
 export const PID_AXES = {"1": "roll", "2": "pitch", "3": "yaw", "15": "alt"};
