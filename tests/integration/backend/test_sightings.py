@@ -181,3 +181,25 @@ def test_a_page_gets_video_only_of_the_drones_it_watches(client: TestClient) -> 
                 elif message.get("text") and (data := json.loads(message["text"]))["type"] == "detections":
                     boxes_of.add(data["data"]["drone"])
             assert {d for d, _ in seen} == {4} and boxes_of == {4}, (seen, boxes_of)
+
+
+def test_a_page_that_asks_for_batches_gets_what_is_ready_at_once(client: TestClient) -> None:
+    many = [sighting(score=0.5 + i / 100) for i in range(20)]
+    with client.websocket_connect("/ws/live?batch=1") as live:
+        live.receive_json()
+        with client.websocket_connect("/ws/agent") as agent:
+            agent.send_text(protocol.Hello(drone_id=1, agent_version="test").model_dump_json())
+            for s in many:  # stored in one or a few transactions, published together
+                agent.send_text(s.model_dump_json())
+            seen: list[str] = []
+            batches = 0
+            while len(set(seen)) < len(many):
+                message = json.loads(live.receive_text())
+                if message["type"] == "batch":
+                    batches += 1
+                    parts = message["data"]
+                    assert len(parts) >= 2 and all("type" in p for p in parts)
+                else:
+                    parts = [message]
+                seen += [p["data"]["id"] for p in parts if p["type"] == "sighting"]
+    assert batches >= 1 and sorted(seen) == sorted(s.sighting_id for s in many)
