@@ -14,8 +14,12 @@ import sys
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector", default=None, help="detector name (default: the best registered)")
-    parser.add_argument("--threshold", type=float, default=0.3, help="detector score threshold")
-    parser.add_argument("--tile", type=int, default=160, help="tile side in px (0: no tiling)")
+    parser.add_argument(
+        "--threshold", type=float, default=None, help="detector score (default: its operating point)"
+    )
+    parser.add_argument(
+        "--tile", type=int, default=None, help="tile side in px, 0: no tiling (default: its operating point)"
+    )
     parser.add_argument("--altitude", type=float, default=20.0, help="flight height above ground, m")
     parser.add_argument("--speed", type=float, default=3.0, help="cruise speed, m/s")
     parser.add_argument("--people", type=int, default=6, help="people placed in the search area")
@@ -44,11 +48,13 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     world = make_world(world_for(cfg, args.people, args.seed))
-    det, _ = create_detector(
+    det, choice = create_detector(
         default_detector(args.detector, args.threshold, args.tile), args.detector is not None
     )
     result = run_mission(world, det, cfg)
     out = score(world, result, cfg)
     out["detector"] = det.name
+    s = choice.settings()
+    out["detector_settings"] = {"threshold": s.threshold, "tiles": s.tiles, "scale": s.scale}
     print(json.dumps(out))
     return 0

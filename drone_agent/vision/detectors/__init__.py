@@ -15,7 +15,16 @@ from typing import Any
 from drone_agent.errors import StartupError
 from drone_agent.vision.detectors.base import Detection, Detector, StageTimer, models_dir
 
-__all__ = ["REGISTRY", "Detection", "Detector", "StageTimer", "available", "create", "models_dir"]
+__all__ = [
+    "REGISTRY",
+    "Detection",
+    "Detector",
+    "StageTimer",
+    "available",
+    "create",
+    "models_dir",
+    "operating_point",
+]
 
 # name -> (module, factory function, fixed settings). Each factory takes its typed config.
 REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
@@ -34,8 +43,8 @@ def available() -> list[str]:
     return list(REGISTRY)
 
 
-def create(name: str, **config: Any) -> Detector:
-    """Build and warm up the detector called ``name``; unknown names or settings are a StartupError."""
+def _backend(name: str, config: dict[str, Any]) -> tuple[Any, str, Any]:
+    """The module, factory name and typed config of the detector called ``name``."""
     if name not in REGISTRY:
         raise StartupError(f"unknown detector {name!r}; choose one of: {', '.join(REGISTRY)}")
     module_name, factory_name, fixed = REGISTRY[name]
@@ -46,12 +55,29 @@ def create(name: str, **config: Any) -> Detector:
             f"detector {name!r} needs a package that is not installed ({e.name}); "
             "install it with: pip install 'searchlight[agent]'"
         ) from e
-    factory = getattr(module, factory_name)
     config_cls = module.CONFIG[factory_name]
     try:
         cfg = config_cls(**{**config, **fixed})
     except TypeError as e:
         fields = ", ".join(f.name for f in dataclasses.fields(config_cls) if f.name not in fixed)
         raise StartupError(f"bad settings for detector {name!r} ({e}); settings are: {fields}") from e
-    det: Detector = factory(cfg, name=name)
+    return module, factory_name, cfg
+
+
+def create(name: str, **config: Any) -> Detector:
+    """Build and warm up the detector called ``name``; unknown names or settings are a StartupError."""
+    module, factory_name, cfg = _backend(name, config)
+    det: Detector = getattr(module, factory_name)(cfg, name=name)
     return det
+
+
+def operating_point(name: str, **config: Any) -> dict[str, Any] | None:
+    """The settings the model of detector ``name`` was validated at (``threshold``, ``scale``,
+    ``tiles``: None or [side, overlap] px), read from its manifest now (a retrained model brings its
+    own), or None when it names none. A backend declares it in ``OPERATING_POINT``."""
+    module, factory_name, cfg = _backend(name, config)
+    read = getattr(module, "OPERATING_POINT", {}).get(factory_name)
+    if read is None:
+        return None
+    op: dict[str, Any] | None = read(cfg)
+    return op

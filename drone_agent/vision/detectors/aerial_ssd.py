@@ -108,11 +108,30 @@ def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, 
     return sh, sw, math.ceil(sh / m) * m, math.ceil(sw / m) * m
 
 
+def manifest_operating_point(manifest: dict[str, Any]) -> dict[str, Any]:
+    """A manifest's ``operating_point``: threshold, scale and tiles (None: the whole frame)."""
+    op = manifest.get("operating_point", {})
+    return {
+        "threshold": float(op.get("threshold", 0.5)),
+        "scale": float(op.get("scale", 1.0)),
+        "tiles": op.get("tiles"),
+    }
+
+
+def _manifest_path(cfg: AerialConfig) -> Path:
+    return Path(cfg.manifest_path) if cfg.manifest_path else models_dir() / MANIFEST
+
+
+def operating_point(cfg: AerialConfig) -> dict[str, Any]:
+    """The operating point in the manifest ``cfg`` names, without loading the model."""
+    return manifest_operating_point(load_manifest(_manifest_path(cfg)))
+
+
 class AerialSsdDetector(Detector):
     def __init__(self, cfg: AerialConfig, name: str = "ssdlite-aerial") -> None:
         super().__init__()
 
-        manifest_path = Path(cfg.manifest_path) if cfg.manifest_path else models_dir() / MANIFEST
+        manifest_path = _manifest_path(cfg)
         self.manifest = load_manifest(manifest_path)
         entry = self.manifest if cfg.variant == "fp32" else self.manifest.get("int8")
         if entry is None:
@@ -122,12 +141,7 @@ class AerialSsdDetector(Detector):
         else:
             path, expected = manifest_path.parent / entry["file"], entry["sha256"]
         check_model_file(path, expected)
-        op = self.manifest.get("operating_point", {})
-        self.operating_point: dict[str, Any] = {
-            "threshold": float(op.get("threshold", 0.5)),
-            "scale": float(op.get("scale", 1.0)),
-            "tiles": op.get("tiles"),
-        }
+        self.operating_point = manifest_operating_point(self.manifest)
         """What the manifest says to run at (chosen on the validation set); settings override it."""
         self.threshold = float(
             cfg.threshold if cfg.threshold is not None else self.operating_point["threshold"]
@@ -234,3 +248,4 @@ def create_aerial(cfg: AerialConfig, name: str = "ssdlite-aerial") -> AerialSsdD
 
 
 CONFIG: dict[str, Any] = {"create_aerial": AerialConfig}
+OPERATING_POINT: dict[str, Any] = {"create_aerial": operating_point}
