@@ -148,12 +148,9 @@ def store_batch(station: GroundStation, batch: list[Durable], snapshots: list[tu
             session, sightings, station.geolocator, station.frame_size, station.recorder.flight_of
         )
         ids += service.apply_updates(session, updates)
-        attached = []
-        for sighting_id, jpeg in snapshots:
-            if service.attach_snapshot(session, sighting_id, jpeg):
-                attached.append(sighting_id)
-            else:
-                log.warning("snapshot for unknown sighting %s dropped", sighting_id)
         session.flush()
+        attached = service.attach_snapshots(session, snapshots)
+        for sighting_id in {i for i, _ in snapshots} - set(attached):
+            log.warning("snapshot for unknown sighting %s dropped", sighting_id)
         changed = dict.fromkeys([*ids, *attached])
         return [service.to_out(r) for r in service.get_many(session, list(changed))], attached

@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import ColumnElement, Select, func, select, update
+from sqlalchemy import ColumnElement, Select, bindparam, func, select, update
 from sqlalchemy.orm import Session, undefer
 
 from backend.db import insert_ignoring_duplicates
@@ -175,15 +175,23 @@ def apply_updates(session: Session, updates: Sequence[protocol.SightingUpdate]) 
     return list(dict.fromkeys(changed))
 
 
-def attach_snapshot(session: Session, sighting_id: str, jpeg: bytes) -> bool:
-    """False when the sighting is unknown (its snapshot came first, or it was never sent)."""
-    result = session.execute(
-        update(Sighting)
-        .where(Sighting.id == sighting_id)
-        .values(snapshot=jpeg, has_snapshot=True, updated_at=utcnow())
-    )
-    count: int = result.rowcount  # type: ignore[attr-defined]
-    return count > 0
+def attach_snapshots(session: Session, snapshots: Sequence[tuple[str, bytes]]) -> list[str]:
+    """Stores each (sighting id, JPEG); returns the ids that got one. A snapshot of an unknown
+    sighting (it came first, or was never sent) is left out. One statement for the lot."""
+    latest = dict(snapshots)  # a resent snapshot: the last copy
+    if not latest:
+        return []
+    known = set(session.scalars(select(Sighting.id).where(Sighting.id.in_(latest))))
+    rows = [{"b_id": i, "b_jpeg": jpeg} for i, jpeg in latest.items() if i in known]
+    if rows:
+        table = Sighting.__table__
+        session.execute(
+            update(table)  # type: ignore[arg-type]
+            .where(table.c.id == bindparam("b_id"))
+            .values(snapshot=bindparam("b_jpeg"), has_snapshot=True, updated_at=utcnow()),
+            rows,
+        )
+    return [i for i, _ in snapshots if i in known]
 
 
 def to_out(row: Sighting) -> SightingOut:
