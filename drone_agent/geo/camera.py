@@ -140,6 +140,20 @@ def body_to_ned(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray
     return rot_z(yaw_rad) @ rot_y(pitch_rad) @ rot_x(roll_rad)
 
 
+def body_to_ned_many(roll_rad: FloatArray, pitch_rad: FloatArray, yaw_rad: FloatArray) -> FloatArray:
+    """:func:`body_to_ned` for arrays of angles (N,): rotations (N, 3, 3), Rz·Ry·Rx written out."""
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
+    rows = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
+    out: FloatArray = np.moveaxis(np.array(rows, dtype=float), -1, 0)
+    return out
+
+
 # Camera axes expressed in body FRD for a camera looking straight ahead: optical axis (cam z) =
 # forward, image right (cam x) = right, image down (cam y) = down.
 _CAM_FORWARD_IN_BODY = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])

@@ -17,12 +17,12 @@ so (``relative=True``, no latitude/longitude).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from drone_agent.geo.camera import Camera, body_to_ned
+from drone_agent.geo.camera import Camera, body_to_ned, body_to_ned_many
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -117,10 +117,28 @@ def ground_point(
     return pose.north_m + float(ne[0]), pose.east_m + float(ne[1]), rng
 
 
-def _perturbed(pose: CapturePose, i: int, h: float) -> CapturePose:
-    """``pose`` with input ``i`` (roll, pitch, yaw, height, north, east) moved by ``h``."""
-    name = ("roll_rad", "pitch_rad", "yaw_rad", "height_m", "north_m", "east_m")[i]
-    return replace(pose, **{name: getattr(pose, name) + h})
+_INPUTS = ("roll_rad", "pitch_rad", "yaw_rad", "height_m", "north_m", "east_m")
+# Central-difference steps for each input: the six pose values, then the pixel's u and v.
+_STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3, 0.25, 0.25])
+
+
+def _perturbed_ground_points(camera: Camera, pose: CapturePose, u: float, v: float) -> FloatArray | None:
+    """The ground points (16, 2) of the inputs each moved by +step and -step, in one vectorised
+    pass (this runs for every sighting the station stores); None if any ray misses the ground."""
+    base = np.array([*(getattr(pose, name) for name in _INPUTS), u, v], dtype=float)
+    moved = np.repeat(base[None, :], 16, axis=0)
+    index = np.arange(8)
+    moved[2 * index, index] += _STEPS
+    moved[2 * index + 1, index] -= _STEPS
+    roll, pitch, yaw, height, north, east, uu, vv = moved.T
+    if not bool(np.all(np.isfinite(height) & (height > 0.0))):
+        return None
+    rays_n = np.einsum("nij,nj->ni", body_to_ned_many(roll, pitch, yaw), camera.rays_body(uu, vv))
+    ne, ok = intersect_ground(rays_n, height, math.inf)
+    if not bool(np.all(ok)):
+        return None
+    out: FloatArray = np.stack([north, east], axis=-1) + ne
+    return out
 
 
 def geolocate(
@@ -154,20 +172,10 @@ def geolocate(
         e.pixel_px,
         e.pixel_px,
     ]
-    steps = [1e-4, 1e-4, 1e-4, 1e-3, 1e-3, 1e-3, 0.25, 0.25]
-    jac = np.zeros((2, 8))
-    for i, h in enumerate(steps):
-        if i < 6:
-            plus = ground_point(camera, _perturbed(pose, i, h), u, v)
-            minus = ground_point(camera, _perturbed(pose, i, -h), u, v)
-        else:
-            du, dv = (h, 0.0) if i == 6 else (0.0, h)
-            plus = ground_point(camera, pose, u + du, v + dv)
-            minus = ground_point(camera, pose, u - du, v - dv)
-        if plus is None or minus is None:
-            return None  # at the horizon the first-order model breaks down: no honest estimate
-        jac[0, i] = (plus[0] - minus[0]) / (2 * h)
-        jac[1, i] = (plus[1] - minus[1]) / (2 * h)
+    points = _perturbed_ground_points(camera, pose, u, v)
+    if points is None:
+        return None  # at the horizon the first-order model breaks down: no honest estimate
+    jac = ((points[0::2] - points[1::2]) / (2 * _STEPS[:, None])).T  # (2, 8)
     cov = jac @ np.diag(np.square(sig)) @ jac.T
     lam_max = float(np.linalg.eigvalsh(cov)[-1])
     return GroundEstimate(

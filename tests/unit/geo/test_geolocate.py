@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drone_agent.geo.camera import Camera, Intrinsics, Mount, body_to_ned
+from drone_agent.geo.camera import Camera, Intrinsics, Mount, body_to_ned, body_to_ned_many
 from drone_agent.geo.geolocate import (
     CHI2_95_2D_SQRT,
     CapturePose,
@@ -232,3 +232,11 @@ def test_annotate_adds_lat_lon() -> None:
     g = ltp.annotate(est)
     assert not g.relative and g.lat_deg is not None and g.lon_deg is not None
     assert g.lat_deg > 51.5 and g.lon_deg == pytest.approx(-0.12, abs=1e-9)
+
+
+def test_batched_rotations_match_the_single_one() -> None:
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(-math.pi, math.pi, size=(50, 3))
+    many = body_to_ned_many(angles[:, 0], angles[:, 1], angles[:, 2])
+    for (roll, pitch, yaw), r in zip(angles, many, strict=True):
+        np.testing.assert_allclose(r, body_to_ned(roll, pitch, yaw), atol=1e-12)
