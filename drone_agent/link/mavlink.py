@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import select
 import struct
 import time
 from collections.abc import Callable, Iterator
@@ -169,22 +170,42 @@ class MavlinkEndpoint:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                msg = self._conn.recv_match(blocking=True, timeout=max(0.0, deadline - time.monotonic()))
+                batch = self._next(max(0.0, deadline - time.monotonic()))
             except (OSError, ValueError, IndexError, TypeError, struct.error, mavutil.mavlink.MAVError):
                 self.counters.malformed += 1
-                msg = None
-            if msg is None:
+                batch = []
+            for msg in batch:
+                if msg.get_type() == "BAD_DATA":
+                    # A refused signature was counted by the signing callback; anything else is malformed.
+                    if "signature" not in str(getattr(msg, "reason", "")).lower():
+                        self.counters.malformed += 1
+                else:
+                    self.counters.received += 1
+                    self._log(msg)
+                    messages.append(msg)
+            if not batch or time.monotonic() >= deadline:
                 break
-            if msg.get_type() == "BAD_DATA":
-                # A refused signature was counted by the signing callback; anything else is malformed.
-                if "signature" not in str(getattr(msg, "reason", "")).lower():
-                    self.counters.malformed += 1
-            else:
-                self.counters.received += 1
-                self._log(msg)
-                messages.append(msg)
-            if time.monotonic() >= deadline:
-                break
+        return messages
+
+    def _next(self, timeout_s: float) -> list[Any]:
+        """The next message (a stream: serial), or every message of the next datagram (UDP)."""
+        if not isinstance(self._conn, mavutil.mavudp):
+            msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
+            return [] if msg is None else [msg]
+        if not select.select([self._conn.port], [], [], timeout_s)[0]:
+            return []
+        data = self._conn.recv()  # one datagram, with pymavlink's note of who sent it
+        if not data:
+            return []
+        # A fresh parser for each datagram: UDP keeps packets whole, and a packet cut short (or one
+        # whose length lies) must not swallow the packets of the datagrams after it, which after a
+        # flood of garbage kept this link deaf for many seconds. Signing state is shared.
+        parser = mavutil.mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        parser.signing = self._conn.mav.signing
+        messages: list[Any] = parser.parse_buffer(data) or []
+        if parser.buf_len() > 0:
+            self.counters.malformed += 1
         return messages
 
     # --- messages ---------------------------------------------------------------------------

@@ -6,6 +6,7 @@ keeps its rate meanwhile."""
 from __future__ import annotations
 
 import array
+import contextlib
 import fcntl
 import os
 import re
@@ -119,6 +120,36 @@ def test_a_truncated_datagram_never_joins_the_next_one(tmp_path: Path) -> None:
         station.listener.stop()
         station.recorder.close_all("shutdown")
         station.engine.dispose()
+
+
+def test_the_agent_answers_the_datagram_after_a_lying_one(processes: ProcessGroup, tmp_path: Path) -> None:
+    """A packet whose length field lies (it claims 255 bytes and brings 12) must not swallow the
+    request in the next datagram: one request, one answer, without retrying."""
+    gcs_port = free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ground:
+        ground.bind(("127.0.0.1", gcs_port))
+        ground.settimeout(30)
+        processes.start(
+            "agent", "agent", "--sim", "--mavlink", f"udpout:127.0.0.1:{gcs_port}",
+            "--data-dir", str(tmp_path / "a"), env={"SEARCHLIGHT_SIM_MISSION": "false"},
+        )  # fmt: skip
+        _data, agent_address = ground.recvfrom(65535)
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        request = mav.param_request_read_encode(1, 1, b"LOOP_RATE", -1).pack(mav)
+        liar = bytes([0xFD, 255, 0, 0, 0, 255, 190, 20, 0, 0]) + b"\x00\x01"
+        for _ in range(3):
+            ground.sendto(liar, agent_address)
+        ground.sendto(request, agent_address)
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        deadline = time.monotonic() + 3.0
+        answered = False
+        ground.settimeout(0.2)
+        while not answered and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                for msg in parser.parse_buffer(ground.recv(65535)) or []:
+                    answered = answered or msg.get_type() == "PARAM_VALUE"
+        assert answered, "the request after the lying packet was swallowed"
 
 
 def test_agent_endpoint_survives_hostile_packets_and_keeps_its_loop_rate(
