@@ -2,11 +2,12 @@
 
 An observation joins the sighting it is nearest to, measured in units of their combined
 uncertainty, if it lies within ``gate_sigma`` of it (plus a person's walking allowance for the time
-since the sighting was last seen) and it is not older than ``max_gap_s``; otherwise it starts a new
-sighting. Positions are fused by inverse variance, with a floor on the fused 1-σ (errors that are
-common to all frames, such as a GPS bias, do not average out). Sightings are raised — reported to
-the operator — once seen in ``min_observations`` frames or once with a score of at least
-``high_score``; until then they are candidates, which keeps one-frame false alarms off the map.
+since the sighting was last seen, capped at ``max_walk_m``) and it is not older than ``max_gap_s``;
+otherwise it starts a new sighting. Positions are fused by inverse variance, with a floor on the
+fused 1-σ (errors that are common to all frames, such as a GPS bias, do not average out).
+Sightings are raised — reported to the operator — once seen in ``min_observations`` frames or once
+with a score of at least ``high_score``; until then they are candidates, which keeps one-frame false
+alarms off the map.
 
 Positions are north/east of home in metres, times in seconds on one clock, sigmas 1-σ in metres.
 Works across drones: observations from any drone go into the same clusterer.
@@ -36,13 +37,16 @@ class Observation:
 @dataclass(frozen=True, slots=True)
 class ClusterConfig:
     """``gate_sigma``: association gate in combined σ; ``gate_min_m``: the gate is never smaller;
-    ``person_speed_mps``: how far a person may have walked since last seen; ``max_gap_s``: older
-    sightings take no more observations; ``sigma_floor_m``: the fused 1-σ never drops below this;
-    raise after ``min_observations`` or at one observation scoring ≥ ``high_score``."""
+    ``person_speed_mps``: how far a person may have walked since last seen, at most ``max_walk_m``;
+    ``max_gap_s``: older sightings take no more observations; ``sigma_floor_m``: the fused 1-σ never
+    drops below this; raise after ``min_observations`` or at one observation scoring ≥ ``high_score``."""
 
     gate_sigma: float = 3.0
     gate_min_m: float = 1.5
     person_speed_mps: float = 0.3
+    # Uncapped, minutes between two passes over a place let one sighting swallow another person
+    # metres away (and average the two). Kept apart, a person who did walk far gets a new sighting.
+    max_walk_m: float = 2.0
     max_gap_s: float = 600.0
     sigma_floor_m: float = 0.7
     min_observations: int = 2
@@ -51,7 +55,7 @@ class ClusterConfig:
     def __post_init__(self) -> None:
         if self.min_observations < 1:
             raise ValueError("min_observations must be at least 1")
-        if self.gate_sigma <= 0.0 or self.gate_min_m < 0.0:
+        if self.gate_sigma <= 0.0 or self.gate_min_m < 0.0 or self.max_walk_m < 0.0:
             raise ValueError("gates must be positive")
 
 
@@ -70,6 +74,8 @@ class Sighting:
     last_s: float
     raised_s: float | None = None
     drone_ids: set[int] = field(default_factory=set)
+    fused_sigma_m: float = 0.0
+    """1-σ of the weighted mean itself, without the floor: the weight of the position when fusing."""
 
     @property
     def raised(self) -> bool:
@@ -91,7 +97,7 @@ class SightingClusterer:
 
     def _gate_m(self, s: Sighting, obs: Observation) -> float:
         c = self.config
-        walk = c.person_speed_mps * max(0.0, obs.time_s - s.last_s)
+        walk = min(c.max_walk_m, c.person_speed_mps * max(0.0, obs.time_s - s.last_s))
         return max(c.gate_min_m, c.gate_sigma * math.hypot(s.sigma_m, obs.sigma_m)) + walk
 
     def associate(self, obs: Observation) -> Sighting | None:
@@ -124,14 +130,19 @@ class SightingClusterer:
                 obs.time_s,
                 obs.time_s,
                 drone_ids={obs.drone_id},
+                fused_sigma_m=sigma_o,
             )
             self._next_id += 1
             self.sightings.append(s)
         else:
-            ws, wo = 1.0 / s.sigma_m**2, 1.0 / sigma_o**2
+            # Weighted by the unfloored σ: weighting by the floored one would let each new look
+            # pull the position halfway to it, so errors that cancel between passes (a heading
+            # error flips sign with the direction of flight) would not.
+            ws, wo = 1.0 / s.fused_sigma_m**2, 1.0 / sigma_o**2
             s.north_m = (ws * s.north_m + wo * obs.north_m) / (ws + wo)
             s.east_m = (ws * s.east_m + wo * obs.east_m) / (ws + wo)
-            s.sigma_m = max(c.sigma_floor_m, math.sqrt(1.0 / (ws + wo)))
+            s.fused_sigma_m = math.sqrt(1.0 / (ws + wo))
+            s.sigma_m = max(c.sigma_floor_m, s.fused_sigma_m)
             s.count += 1
             s.last_s = max(s.last_s, obs.time_s)
             s.drone_ids.add(obs.drone_id)

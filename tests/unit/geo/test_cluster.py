@@ -87,3 +87,31 @@ def test_non_finite_observations_are_ignored() -> None:
     assert not c.sightings
     with pytest.raises(ValueError):
         ClusterConfig(min_observations=0)
+
+
+def test_a_walking_allowance_minutes_later_does_not_swallow_someone_else() -> None:
+    # Two people 8 m apart, seen on lanes two minutes apart: 0.3 m/s for 120 s would be a 36 m gate.
+    c = SightingClusterer(ClusterConfig(person_speed_mps=0.3, max_walk_m=2.0))
+    for i in range(3):
+        c.add(Observation(i * 0.5, 20.0, 0.0, 0.8, 0.6))
+    for i in range(3):
+        c.add(Observation(120.0 + i * 0.5, 12.0, 0.5, 0.8, 0.6))
+    assert len(c.sightings) == 2 and [s.count for s in c.sightings] == [3, 3]
+    assert c.sightings[0].north_m == pytest.approx(20.0)
+    # Within the capped allowance it is still the same person.
+    c.add(Observation(300.0, 12.0, 4.5, 0.8, 0.6))
+    assert len(c.sightings) == 2 and c.sightings[1].count == 4
+
+
+def test_errors_of_opposite_passes_average_out_despite_the_sigma_floor() -> None:
+    # A heading error shifts a person one way on the northbound lane and the other way on the
+    # southbound one: all looks count alike, the latest ones no more than the first.
+    c = SightingClusterer(ClusterConfig(sigma_floor_m=0.7))
+    for i in range(5):
+        c.add(Observation(i * 0.5, 0.0, -1.5, 0.7, 0.6))
+    for i in range(5):
+        c.add(Observation(60.0 + i * 0.5, 0.0, 1.5, 0.7, 0.6))
+    (s,) = c.sightings
+    assert s.east_m == pytest.approx(0.0, abs=1e-9)
+    assert s.sigma_m == pytest.approx(0.7)  # the reported σ keeps its floor
+    assert s.fused_sigma_m == pytest.approx(0.7 / math.sqrt(10))
