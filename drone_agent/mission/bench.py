@@ -24,7 +24,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=3.0, help="cruise speed, m/s")
     parser.add_argument("--people", type=int, default=6, help="people placed in the search area")
     parser.add_argument("--area", type=float, nargs=2, default=(60.0, 40.0), metavar=("NORTH_M", "EAST_M"))
-    parser.add_argument("--detect-every", type=float, default=0.5, help="seconds of flight between frames")
+    parser.add_argument(
+        "--detect-every", type=float, default=0.25, help="seconds between frames (the agent's 4 fps)"
+    )
+    parser.add_argument(
+        "--lane-overlap", type=float, default=0.3, help="share of the footprint neighbouring lanes both see"
+    )
     parser.add_argument("--min-observations", type=int, default=2)
     parser.add_argument("--high-score", type=float, default=0.9)
     parser.add_argument("--seed", type=int, default=0)
@@ -44,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         altitude_m=args.altitude,
         speed_mps=args.speed,
         detect_every_s=args.detect_every,
+        lane_overlap=args.lane_overlap,
         cluster=ClusterConfig(min_observations=args.min_observations, high_score=args.high_score),
         seed=args.seed,
     )

@@ -46,7 +46,7 @@ from drone_agent.geo.geolocate import (
 )
 from drone_agent.mission.pilot import PositionGains, WaypointFollower
 from drone_agent.mission.planner import lawnmower
-from drone_agent.mission.run import MissionConfig, lane_spacing, world_for
+from drone_agent.mission.run import MissionConfig, heading_errors, lane_spacing, world_for
 from drone_agent.mission.sensors import PositionFix, SimPositionSource, SimRangefinder, extrapolate
 from drone_agent.sim.world import SPRITES, PlacedPerson, WorldConfig
 from drone_agent.vision.detectors.base import Detection, Frame
@@ -323,6 +323,8 @@ class SearchObserver:
         self.boot = boot or secrets.token_hex(3)
         self.clusterer = SightingClusterer(cfg.cluster)
         self.max_range_m = detection_range_m(self.camera.intrinsics, 1.7, cfg.min_person_px)
+        # The gyro was calibrated before the first frame: time since then is at least this.
+        self._first_capture: float | None = None
 
     def sighting_id(self, cluster: Cluster) -> str:
         return f"{self.drone_id}-{self.boot}-s{cluster.sighting_id:04d}"
@@ -371,9 +373,12 @@ class SearchObserver:
                 polygon_ne_m=[(round(float(n), 2), round(float(e), 2)) for n, e in poly],
                 polygon_deg=deg,
             )
+        if self._first_capture is None:
+            self._first_capture = capture_time
+        errors = heading_errors(self.cfg, capture_time - self._first_capture)
         for d in detections:
             u, v = box_ground_pixel(d.x1, d.y1, d.x2, d.y2)
-            est = geolocate(self.camera, pose, u, v, self.cfg.errors, max_range_m=self.max_range_m * 1.5)
+            est = geolocate(self.camera, pose, u, v, errors, max_range_m=self.max_range_m * 1.5)
             if est is None:
                 continue
             obs = Observation(

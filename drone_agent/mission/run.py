@@ -5,8 +5,9 @@ Physics and the real flight loop are stepped together at the loop rate; a positi
 rangefinder feeds the height estimate above the sonar's reach. Every ``detect_every_s`` the camera
 renders a frame from the *true* pose, the real detector runs on it, and each box is geolocated with
 the *estimated* pose (attitude from the flight loop's filter, height from its estimator, position
-from the position source) and clustered into sightings; the frame's footprint goes into the
-coverage grid. The placed people are used only by :func:`score`.
+from the position source; its uncertainty allows for the gyro-only heading's drift) and clustered
+into sightings; the frame's footprint goes into the coverage grid. The placed people are used only
+by :func:`score`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -50,15 +51,17 @@ class MissionConfig:
     area: SearchArea = field(default_factory=lambda: SearchArea(-25.0, 25.0, -20.0, 20.0))
     altitude_m: float = 20.0
     speed_mps: float = 3.0
-    lane_spacing_m: float | None = None  # None: the footprint's usable width
+    lane_spacing_m: float | None = None  # None: from the footprint and lane_overlap
+    lane_overlap: float = 0.3  # share of the narrowest footprint width that neighbouring lanes both see
     width_px: int = 640
     height_px: int = 360
     hfov_deg: float = 26.0
     depression_deg: float = 55.0
-    detect_every_s: float = 0.5
+    detect_every_s: float = 0.25  # the agent's camera rate (camera_fps 4): what the live search sees
     min_person_px: float = 30.0  # smallest person (frame px) the detector finds: the coverage range
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     errors: ErrorModel = field(default_factory=ErrorModel)
+    gyro_walk_rps_rts: float = math.radians(0.005)  # the gyro's bias random walk: see heading_errors
     position_noise: PositionNoise = field(default_factory=PositionNoise)
     seed: int = 0
     rate_hz: float = 250.0
@@ -95,11 +98,28 @@ class MissionResult:
     truth_track: list[tuple[float, float, float]]  # (t, north, east): scoring and plots only
 
 
-def lane_spacing(cfg: MissionConfig) -> float:
-    """Usable footprint width across track (m) at the image centre's slant range, with 20 % overlap."""
-    k = cfg.camera().intrinsics
-    slant = cfg.altitude_m / math.sin(math.radians(cfg.depression_deg))
-    return 0.8 * 2.0 * slant * math.tan(0.5 * k.hfov_rad)
+def lane_spacing(cfg: MissionConfig, person_width_m: float = 0.5) -> float:
+    """Distance between lanes (m): the footprint's width across track where it is narrowest (the
+    frame's bottom edge, nearest the drone), less a person's width (only whole people are found),
+    with ``lane_overlap`` of it seen from both neighbouring lanes. Every person then crosses the
+    whole frame on some lane, and position and heading errors (a GNSS bias, a drifting yaw estimate
+    turn the footprint by metres at this range) leave no strip unseen between lanes."""
+    if not 0.0 <= cfg.lane_overlap < 1.0:
+        raise ValueError(f"lane overlap must be within [0, 1), not {cfg.lane_overlap}")
+    camera = cfg.camera()
+    k = camera.intrinsics
+    rays = camera.rays_body(np.array([0.0, k.width - 1.0]), np.array([k.height - 1.0] * 2))
+    across = cfg.altitude_m * rays[:, 1] / rays[:, 2]
+    return (1.0 - cfg.lane_overlap) * (float(across[1] - across[0]) - person_width_m)
+
+
+def heading_errors(cfg: MissionConfig, since_calibration_s: float) -> ErrorModel:
+    """The geolocation error model ``since_calibration_s`` after the gyro was calibrated. Without a
+    compass the heading is the integrated gyro, whose bias wanders as a random walk: the heading
+    error is that walk integrated, 1-σ = walk · t^1.5 / √3 (about 10° after four minutes here)."""
+    t = max(0.0, since_calibration_s)
+    drift = cfg.gyro_walk_rps_rts * t**1.5 / math.sqrt(3.0)
+    return replace(cfg.errors, yaw_rad=math.hypot(cfg.errors.yaw_rad, drift))
 
 
 def run_mission(
@@ -204,9 +224,10 @@ def run_mission(
         grid.add(footprint(camera, pose, max_range), keep=False)
         frame_obs: list[Observation] = []
         raised: list[Sighting] = []
+        errors = heading_errors(cfg, now - armed_at)
         for d in dets:
             u, v = box_ground_pixel(d.x1, d.y1, d.x2, d.y2)
-            est = geolocate(camera, pose, u, v, cfg.errors, max_range_m=max_range * 1.5)
+            est = geolocate(camera, pose, u, v, errors, max_range_m=max_range * 1.5)
             if est is None:
                 continue
             obs = Observation(
