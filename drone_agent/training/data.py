@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from drone_agent.vision.evaluate import load_dataset
+from drone_agent.vision.evaluate import LabelledImage, load_dataset
 
 FloatArray = npt.NDArray[np.float64]
 Image = npt.NDArray[np.uint8]
@@ -28,16 +28,25 @@ class AugmentConfig:
     crop: int = 320
     """Side of the square training crop, network pixels (a multiple of 16)."""
     tp_scale: tuple[float, float] = (1.0, 3.0)
-    """Log-uniform zoom of the (un-stretched) TinyPerson frames: median person 9 px becomes 9-28 px."""
+    """Log-uniform zoom of the (un-stretched) TinyPerson frames: median person 9 px becomes 9-28 px
+    ((1.5, 5.0), 14-46 px, was tried and scored lower on aerial_dev: models/README.md)."""
     au_scale: tuple[float, float] = (0.5, 1.2)
     """Zoom of the AU-AIR frames (real 1280x720 drone frames, near native)."""
     au_fraction: float = 0.25
     """Share of crops taken from AU-AIR frames (mostly empty: the real negatives)."""
+    texture_fraction: float = 0.0
+    """Share of crops cut from scikit-image's photographs (brick, gravel, grass, coins, text...): the
+    man-made and natural clutter that AU-AIR's 69 frames and TinyPerson's beaches lack. Needs
+    scikit-image; 0 (the shipped run) loads none."""
+    texture_scale: tuple[float, float] = (0.5, 2.0)
     paste_prob: float = 0.6
-    """Chance that an AU-AIR crop gets real people pasted into it."""
+    """Chance that an AU-AIR or texture crop gets real people pasted into it."""
     paste_count: tuple[int, int] = (1, 6)
     paste_height: tuple[float, float] = (10.0, 56.0)
     """Height of pasted people, network pixels (log-uniform)."""
+    paste_ellipse: float = 0.6
+    """Semi-axes of the paste mask as a share of the box (0.5: inscribed). 0.6 carries a halo of the
+    source's sea or sand along with each swimmer, a cue that real frames lack."""
     person_focus: float = 0.7
     """Chance that a TinyPerson crop is centred near a person rather than anywhere."""
     min_height: float = 8.0
@@ -81,6 +90,7 @@ class TrainingSet:
     tp: list[Source]
     au: list[Source]
     patches: list[PersonPatch] = field(default_factory=list)
+    textures: list[Source] = field(default_factory=list)
 
     @property
     def images(self) -> int:
@@ -91,15 +101,68 @@ class TrainingSet:
         return int(sum(len(s.boxes) for s in self.tp + self.au))
 
 
-def load_training_set(folder: Path, limit: int = 0) -> TrainingSet:
-    """Decode aerial_train into memory (about 1 GB) and cut the person patches for copy-paste."""
-    tp: list[Source] = []
-    au: list[Source] = []
+TEXTURES = (
+    "brick",
+    "gravel",
+    "grass",
+    "coins",
+    "page",
+    "text",
+    "moon",
+    "clock",
+    "coffee",
+    "rocket",
+    "chelsea",
+    "immunohistochemistry",
+)
+"""scikit-image's bundled photographs without people in them (no download needed)."""
+
+
+def texture_sources(min_side: int = 640) -> list[Source]:
+    """The photographs as backgrounds, grey ones as RGB, mirrored out to at least ``min_side``."""
+    try:
+        import skimage.data
+    except ModuleNotFoundError as e:
+        raise ModuleNotFoundError(
+            "the training backgrounds come from scikit-image: pip install scikit-image", name=e.name
+        ) from e
+    out = []
+    for name in TEXTURES:
+        img = np.asarray(getattr(skimage.data, name)(), dtype=np.uint8)
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, axis=2)
+        img = img[..., :3]
+        ph, pw = max(0, min_side - img.shape[0]), max(0, min_side - img.shape[1])
+        if ph or pw:
+            img = np.pad(img, ((0, ph), (0, pw), (0, 0)), mode="symmetric")
+        out.append(Source(np.ascontiguousarray(img), np.zeros((0, 4)), 1.0, "texture"))
+    return out
+
+
+def load_training_set(
+    folder: Path, limit: int = 0, holdout_every: int = 0, textures: bool = False
+) -> tuple[TrainingSet, TrainingSet | None]:
+    """Decode aerial_train into memory (about 1 GB) and cut the person patches for copy-paste.
+
+    With ``holdout_every`` n, every n-th image (in the set's order) goes to a second, held-out set
+    with its own person patches, on which checkpoints are judged; it shares no image with training.
+    """
     images = load_dataset(folder)
     if limit:
         # Keep both kinds in a small run: every n-th image.
         step = max(1, len(images) // limit)
         images = images[::step][:limit]
+    tex = texture_sources() if textures else []
+    if holdout_every > 1:
+        held = [im for i, im in enumerate(images) if i % holdout_every == holdout_every - 1]
+        train = [im for i, im in enumerate(images) if i % holdout_every != holdout_every - 1]
+        return _decode(train, tex), _decode(held, [])
+    return _decode(images, tex), None
+
+
+def _decode(images: list[LabelledImage], textures: list[Source]) -> TrainingSet:
+    tp: list[Source] = []
+    au: list[Source] = []
     for im in images:
         bgr = cv2.imread(str(im.file), cv2.IMREAD_COLOR)
         if bgr is None:
@@ -109,9 +172,7 @@ def load_training_set(folder: Path, limit: int = 0) -> TrainingSet:
             tp.append(Source(rgb, im.persons.copy(), TP_UNSTRETCH_X, "tp"))
         else:
             au.append(Source(rgb, im.persons.copy(), 1.0, "au"))
-    ts = TrainingSet(tp, au)
-    ts.patches = person_patches(tp + au)
-    return ts
+    return TrainingSet(tp, au, person_patches(tp + au), textures)
 
 
 def person_patches(
@@ -187,7 +248,8 @@ def paste_people(
         # The person, not their background, is pasted: a soft ellipse over the box.
         mask = np.zeros((ph, pw), np.float32)
         centre = (round((bx1 + bx2) / 2 * k), round((by1 + by2) / 2 * k))
-        axes = (max(1, round((bx2 - bx1) * k * 0.6)), max(1, round((by2 - by1) * k * 0.6)))
+        e = cfg.paste_ellipse
+        axes = (max(1, round((bx2 - bx1) * k * e)), max(1, round((by2 - by1) * k * e)))
         cv2.ellipse(mask, centre, axes, 0, 0, 360, 1.0, -1)
         mask = cv2.GaussianBlur(mask, (0, 0), max(0.8, target_h / 12))[..., None]
         x = int(rng.integers(0, side - pw + 1))
@@ -196,6 +258,12 @@ def paste_people(
         img[y : y + ph, x : x + pw] = (region * (1 - mask) + patch.astype(np.float32) * mask).astype(np.uint8)
         boxes.append([x + bx1 * k, y + by1 * k, x + bx2 * k, y + by2 * k])
     return np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+
+
+def tint(img: Image, rng: np.random.Generator) -> Image:
+    """A random colour cast and level, so grey photographs pass for pavement, soil or grass."""
+    gain = rng.uniform(0.5, 1.2, 3) * rng.uniform(0.6, 1.1)
+    return np.asarray(np.clip(img.astype(np.float32) * gain + rng.uniform(-20, 30), 0, 255), dtype=np.uint8)
 
 
 def jitter_colour(img: Image, rng: np.random.Generator) -> Image:
@@ -230,10 +298,20 @@ def split_boxes(boxes: FloatArray, side: int, cfg: AugmentConfig) -> tuple[Float
 
 def make_sample(ts: TrainingSet, rng: np.random.Generator, cfg: AugmentConfig) -> Sample:
     side = cfg.crop
-    use_au = bool(ts.au) and (not ts.tp or rng.random() < cfg.au_fraction)
-    if use_au:
-        s = ts.au[int(rng.integers(len(ts.au)))]
-        img, boxes = crop_source(s, rng, side, _log_uniform(rng, *cfg.au_scale), focus=False)
+    # One draw picks the source whenever there is a choice (the same stream as before textures).
+    use_tex, use_au = False, bool(ts.au) and not ts.tp
+    if ts.textures or (ts.au and ts.tp):
+        u = rng.random()
+        use_tex = bool(ts.textures) and u < cfg.texture_fraction
+        use_au = not use_tex and bool(ts.au) and u < cfg.texture_fraction + cfg.au_fraction
+    if use_tex or use_au:
+        if use_tex:
+            s = ts.textures[int(rng.integers(len(ts.textures)))]
+            img, boxes = crop_source(s, rng, side, _log_uniform(rng, *cfg.texture_scale), focus=False)
+            img = tint(img, rng)
+        else:
+            s = ts.au[int(rng.integers(len(ts.au)))]
+            img, boxes = crop_source(s, rng, side, _log_uniform(rng, *cfg.au_scale), focus=False)
         img = img.copy()
         if rng.random() < cfg.paste_prob:
             boxes = np.concatenate([boxes, paste_people(img, ts.patches, rng, cfg)])

@@ -9,6 +9,7 @@ thread count; another CPU may differ in the last bits).
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import math
@@ -25,8 +26,11 @@ import torch
 from drone_agent.training.data import AugmentConfig, Sample, TrainingSet, load_training_set, make_sample
 from drone_agent.training.loss import AnchorGrid, match, ssd_loss
 from drone_agent.training.model import AerialSsd, load_stock_weights
-from drone_agent.vision.detectors.aerial_ssd import AnchorLayer
+from drone_agent.vision.detectors.aerial_ssd import AnchorLayer, aerial_anchors
 from drone_agent.vision.detectors.base import sha256_file
+from drone_agent.vision.detectors.nms import nms
+from drone_agent.vision.detectors.ssd import decode_boxes
+from drone_agent.vision.evaluate import ScoredBoxes, evaluate
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +40,10 @@ AERIAL_ANCHORS: tuple[AnchorLayer, ...] = (
 )
 """Anchor (height, width) px: people stand about twice as tall as wide in oblique drone views; the
 square ones catch people seen from straight above or lying down."""
+
+ZOOMED_TEXTURED = AugmentConfig(tp_scale=(1.5, 5.0), texture_fraction=0.3, paste_ellipse=0.5)
+"""Issue 8's recipe, not shipped (models/README.md): TinyPerson zoomed 1.5-5x, a third of the crops
+on scikit-image photographs, people pasted without a halo; run with ``holdout_every=10``."""
 
 STOCK_ONNX = "ssdlite_mobilenet_v2_person.onnx"
 NAME = "ssdlite_aerial"
@@ -62,6 +70,19 @@ class TrainConfig:
     checkpoint: Path | None = None
     """Where to save the weights every ``checkpoint_every`` steps (to look at a run in progress)."""
     checkpoint_every: int = 100
+    holdout_every: int = 0
+    """Every n-th training image is held out to judge checkpoints (0, the shipped run: none, and the
+    last step is exported)."""
+    eval_every: int = 50
+    """Steps between judgements on the held-out crops; the best one is exported."""
+    eval_crops: int = 128
+    eval_augment: AugmentConfig = field(
+        default_factory=lambda: AugmentConfig(
+            tp_scale=(1.5, 5.0), paste_ellipse=0.5, texture_fraction=0.0, colour=False, flip=False
+        )
+    )
+    """How the held-out crops are cut (people mostly 12-60 px): fixed whatever the training recipe,
+    so runs compare."""
 
 
 @dataclass(slots=True)
@@ -73,6 +94,10 @@ class TrainResult:
     images: int
     persons: int
     crops: int
+    selected_step: int = 0
+    """The step whose weights were exported (the last unless a held-out set chose another)."""
+    holdout: dict[int, float] = field(default_factory=dict)
+    """Held-out AP50 by step."""
 
 
 def samples_to_batch(
@@ -98,14 +123,75 @@ def build_model(stock_model: Path, seed: int) -> AerialSsd:
     return model
 
 
+@dataclass(slots=True)
+class Holdout:
+    """Fixed crops from the held-out images, and the AP50 the model reaches on them."""
+
+    samples: list[Sample]
+    anchors: npt.NDArray[np.float32]
+
+    @staticmethod
+    def build(held: TrainingSet, cfg: TrainConfig) -> Holdout:
+        rng = np.random.default_rng(cfg.seed + 2)
+        side = cfg.eval_augment.crop
+        samples = [make_sample(held, rng, cfg.eval_augment) for _ in range(cfg.eval_crops)]
+        return Holdout(samples, aerial_anchors(AERIAL_ANCHORS, (side, side)))
+
+    def ap50(self, model: AerialSsd, min_score: float = 0.05) -> float:
+        found = []
+        side = self.samples[0].image.shape[0]
+        with torch.no_grad():
+            for i in range(0, len(self.samples), 16):
+                chunk = self.samples[i : i + 16]
+                box, logits = model(torch.from_numpy(np.stack([s.image for s in chunk]).astype(np.float32)))
+                for enc, lg, s in zip(box.numpy(), logits.numpy(), chunk, strict=True):
+                    found.append(_detections(enc, lg, self.anchors, side, s, min_score))
+        rep = evaluate(found, [s.boxes for s in self.samples])
+        return float(rep.ap50 or 0.0)
+
+
+def _detections(
+    enc: npt.NDArray[np.float32],
+    logits: npt.NDArray[np.float32],
+    anchors: npt.NDArray[np.float32],
+    side: int,
+    s: Sample,
+    min_score: float,
+) -> ScoredBoxes:
+    """As the detector decodes them; those centred in an ignore region count neither way."""
+    scores = 1.0 / (1.0 + np.exp(-logits[:, 1].astype(np.float64)))
+    idx = np.flatnonzero(scores >= min_score)
+    b = decode_boxes(enc[idx], anchors[idx]) * side
+    xyxy = np.stack([b[:, 1], b[:, 0], b[:, 3], b[:, 2]], axis=1).astype(np.float64)
+    keep = np.asarray(nms(xyxy, scores[idx], 0.45, 200), dtype=np.intp)
+    xyxy, sc = xyxy[keep].reshape(-1, 4), scores[idx][keep]
+    if len(s.ignore) and len(xyxy):
+        cx, cy = (xyxy[:, 0] + xyxy[:, 2]) / 2, (xyxy[:, 1] + xyxy[:, 3]) / 2
+        g = s.ignore
+        inside = (
+            (cx[:, None] >= g[None, :, 0])
+            & (cx[:, None] <= g[None, :, 2])
+            & (cy[:, None] >= g[None, :, 1])
+            & (cy[:, None] <= g[None, :, 3])
+        ).any(axis=1)
+        xyxy, sc = xyxy[~inside], sc[~inside]
+    return ScoredBoxes(xyxy, sc)
+
+
 def train_model(
-    cfg: TrainConfig, ts: TrainingSet | None = None
-) -> tuple[AerialSsd, list[float], float, TrainingSet]:
-    """The training loop alone: the fine-tuned model, the loss of every step, seconds taken."""
+    cfg: TrainConfig, ts: TrainingSet | None = None, held: TrainingSet | None = None
+) -> tuple[AerialSsd, list[float], float, TrainingSet, dict[int, float]]:
+    """The training loop alone: the fine-tuned model (the held-out set's best checkpoint, if one is
+    given), the loss of every step, seconds taken, the set, and the held-out AP50 by step."""
     torch.set_num_threads(cfg.threads)
     torch.use_deterministic_algorithms(True)
     if ts is None:
-        ts = load_training_set(cfg.data, cfg.limit_images)
+        ts, held = load_training_set(
+            cfg.data, cfg.limit_images, cfg.holdout_every, textures=cfg.augment.texture_fraction > 0
+        )
+    holdout = Holdout.build(held, cfg) if held is not None and held.tp else None
+    scores: dict[int, float] = {}
+    best: tuple[float, dict[str, torch.Tensor]] | None = None
     rng = np.random.default_rng(cfg.seed)
     model = build_model(cfg.stock_model, cfg.seed)
     frozen = model.frozen_prefix()
@@ -132,6 +218,18 @@ def train_model(
         losses.append(float(parts.total.detach()))
         if cfg.checkpoint is not None and (step + 1) % cfg.checkpoint_every == 0:
             torch.save(model.state_dict(), cfg.checkpoint)
+        if (
+            holdout is not None
+            and cfg.eval_every
+            and ((step + 1) % cfg.eval_every == 0 or step == cfg.steps - 1)
+        ):
+            model.eval()
+            ap = scores[step + 1] = holdout.ap50(model)
+            model.train()
+            # Ties go to the later step: it has seen more data.
+            if best is None or ap >= best[0]:
+                best = (ap, copy.deepcopy(model.state_dict()))
+            log.info("step %d held-out AP50 %.4f (best %.4f)", step + 1, ap, best[0])
         if cfg.log_every and (step % cfg.log_every == 0 or step == cfg.steps - 1):
             recent = losses[-cfg.log_every :]
             log.info(
@@ -144,8 +242,10 @@ def train_model(
                 parts.positives,
                 time.perf_counter() - t0,
             )
+    if best is not None:
+        model.load_state_dict(best[1])
     model.eval()
-    return model, losses, time.perf_counter() - t0, ts
+    return model, losses, time.perf_counter() - t0, ts, scores
 
 
 def export_onnx(model: AerialSsd, path: Path, example_hw: tuple[int, int] = (320, 320)) -> Path:
@@ -260,6 +360,14 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
             "seconds": round(res.seconds, 1),
             "final_loss": round(float(np.mean(res.losses[-50:])), 4) if res.losses else None,
             "augment": {k: v for k, v in asdict(cfg.augment).items()},
+            "selected_step": res.selected_step,
+            "holdout": {
+                "rule": f"every {cfg.holdout_every}th training image held out; the step with the best AP50 "
+                f"on {cfg.eval_crops} fixed crops of them (checked every {cfg.eval_every} steps) is exported",
+                "ap50_by_step": {str(k): round(v, 4) for k, v in res.holdout.items()},
+            }
+            if res.holdout
+            else None,
         },
         "operating_point": {"threshold": 0.5, "scale": 1.0, "tiles": None},
     }
@@ -281,12 +389,23 @@ def write_manifest(path: Path, manifest: dict[str, Any]) -> None:
 
 def train(cfg: TrainConfig) -> TrainResult:
     """Train, export, quantise and write the manifest (operating point still the default)."""
-    model, losses, seconds, ts = train_model(cfg)
+    model, losses, seconds, ts, holdout = train_model(cfg)
     onnx_path = export_onnx(model, cfg.out_dir / f"{NAME}.onnx")
     int8_path = None
     if cfg.calibration_crops:
         crops = calibration_crops(ts, cfg.calibration_crops, cfg.seed, cfg.augment)
         int8_path = quantize(onnx_path, cfg.out_dir / f"{NAME}_int8.onnx", crops)
-    res = TrainResult(onnx_path, int8_path, losses, seconds, ts.images, ts.persons, cfg.steps * cfg.batch)
+    selected = max(holdout, key=lambda k: (holdout[k], k)) if holdout else cfg.steps
+    res = TrainResult(
+        onnx_path,
+        int8_path,
+        losses,
+        seconds,
+        ts.images,
+        ts.persons,
+        cfg.steps * cfg.batch,
+        selected_step=selected,
+        holdout=holdout,
+    )
     write_manifest(cfg.out_dir / f"{NAME}.json", manifest_for(cfg, res))
     return res

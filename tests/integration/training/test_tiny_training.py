@@ -12,7 +12,14 @@ pytest.importorskip("torch")
 import onnxruntime as ort
 import torch
 
-from drone_agent.training.data import AugmentConfig, Source, TrainingSet, make_sample, person_patches
+from drone_agent.training.data import (
+    AugmentConfig,
+    Source,
+    TrainingSet,
+    load_training_set,
+    make_sample,
+    person_patches,
+)
 from drone_agent.training.loss import AnchorGrid, ssd_loss
 from drone_agent.training.train import (
     AERIAL_ANCHORS,
@@ -79,7 +86,7 @@ def test_train_exports_a_loadable_onnx_and_int8(tmp_path: Path, monkeypatch: pyt
     ts = synthetic_set()
     import drone_agent.training.train as tr
 
-    monkeypatch.setattr(tr, "load_training_set", lambda folder, limit=0: ts)
+    monkeypatch.setattr(tr, "load_training_set", lambda *a, **k: (ts, None))
     cfg = TrainConfig(
         data=tmp_path,
         out_dir=tmp_path,
@@ -136,3 +143,52 @@ def test_a_seeded_run_repeats_exactly(tmp_path: Path) -> None:
     assert a[1] == b[1]
     for pa, pb in zip(a[0].parameters(), b[0].parameters(), strict=True):
         assert torch.equal(pa, pb)
+
+
+@pytest.mark.skipif(not STOCK.is_file(), reason="stock SSD not found")
+def test_the_best_held_out_checkpoint_is_the_one_kept(tmp_path: Path) -> None:
+    from drone_agent.training.train import Holdout, train_model
+
+    cfg = TrainConfig(
+        data=tmp_path,
+        out_dir=tmp_path,
+        stock_model=STOCK,
+        steps=3,
+        batch=2,
+        augment=small_augment(),
+        eval_augment=small_augment(),
+        eval_every=1,
+        eval_crops=4,
+        log_every=0,
+    )
+    held = synthetic_set(seed=1)
+    model, _, _, _, scores = train_model(cfg, synthetic_set(), held)
+    assert sorted(scores) == [1, 2, 3] and all(0.0 <= v <= 1.0 for v in scores.values())
+    assert Holdout.build(held, cfg).ap50(model) == max(scores.values())
+
+
+def test_held_out_images_are_not_trained_on(tmp_path: Path) -> None:
+    import json
+
+    import cv2
+
+    images = []
+    for i in range(10):
+        name = f"{'tp' if i < 8 else 'au'}_{i}.jpg"
+        cv2.imwrite(str(tmp_path / name), np.full((64, 64, 3), 20 * i, np.uint8))
+        images.append(
+            {"file": name, "width": 64, "height": 64, "persons": [[10, 10, 20, 40]] if i < 8 else []}
+        )
+    (tmp_path / "labels.json").write_text(json.dumps({"images": images}))
+    ts, held = load_training_set(tmp_path, holdout_every=5, textures=False)
+    assert held is not None and len(held.tp) == 1 and len(held.au) == 1 and ts.images == 8
+    seen = {int(s.image[0, 0, 0]) for s in ts.tp + ts.au}
+    assert seen.isdisjoint(int(s.image[0, 0, 0]) for s in held.tp + held.au)
+
+
+def test_texture_backgrounds_are_rgb_and_have_nobody_in_them() -> None:
+    from drone_agent.training.data import texture_sources
+
+    tex = texture_sources()
+    assert len(tex) >= 10 and all(t.image.shape[0] >= 640 and t.image.shape[2] == 3 for t in tex)
+    assert all(len(t.boxes) == 0 for t in tex)
