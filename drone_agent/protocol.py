@@ -23,6 +23,14 @@ _HEADER_LEN = struct.Struct(">I")
 MAX_HEADER_BYTES = 64 * 1024
 
 
+# Bounds of what the ground station stores: a value outside is refused here, at the edge, rather
+# than failing a database write (PostgreSQL refuses integers out of range and NUL characters).
+DroneId = Annotated[int, Field(ge=1, le=255, description="MAVLink system id")]
+FrameId = Annotated[int, Field(ge=0, le=2**31 - 1)]
+SightingId = Annotated[str, Field(min_length=8, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
+Name = Annotated[str, Field(max_length=64, pattern=r"^[\x20-\x7e]*$")]  # printable ASCII
+
+
 class _Message(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -36,7 +44,7 @@ class Detection(_Message):
     y2: float
     score: float = Field(ge=0.0, le=1.0)
     label: Literal["person"] = "person"
-    detector: str
+    detector: Name
 
 
 class Pose(_Message):
@@ -55,16 +63,16 @@ class Pose(_Message):
 class Hello(_Message):
     type: Literal["hello"] = "hello"
     protocol: int = PROTOCOL_VERSION
-    drone_id: int
-    agent_version: str
+    drone_id: DroneId
+    agent_version: Name
 
 
 class FrameMeta(_Message):
     """The header of a binary frame message."""
 
     type: Literal["frame"] = "frame"
-    drone_id: int
-    frame_id: int
+    drone_id: DroneId
+    frame_id: FrameId
     capture_time: float = Field(description="Unix time of capture, seconds")
     width: int
     height: int
@@ -93,9 +101,9 @@ class Sighting(_Message):
     """
 
     type: Literal["sighting"] = "sighting"
-    sighting_id: str = Field(min_length=8, max_length=64, description="agent-assigned, unique")
-    drone_id: int
-    frame_id: int
+    sighting_id: SightingId = Field(description="agent-assigned, unique")
+    drone_id: DroneId
+    frame_id: FrameId
     capture_time: float
     detection: Detection
     pose: Pose | None
@@ -109,8 +117,8 @@ class SightingUpdate(_Message):
     a lost update is repaired by the next. Acknowledged by ``sighting_id`` like a sighting."""
 
     type: Literal["sighting_update"] = "sighting_update"
-    sighting_id: str = Field(min_length=8, max_length=64)
-    drone_id: int
+    sighting_id: SightingId
+    drone_id: DroneId
     last_seen: float = Field(description="Unix time of the newest observation, seconds")
     observations: int = Field(ge=1)
     position: GroundPosition
@@ -121,7 +129,7 @@ class Footprint(_Message):
     """The ground one processed frame searched: a polygon of (north, east) metres of home, and the
     same corners as (lat, lon) degrees when home is known on the globe."""
 
-    frame_id: int
+    frame_id: FrameId
     capture_time: float
     polygon_ne_m: list[tuple[float, float]] = Field(min_length=3)
     polygon_deg: list[tuple[float, float]] | None = None
@@ -138,7 +146,7 @@ class Coverage(_Message):
     reorders them). ``home`` is the origin of the metres; None without GPS."""
 
     type: Literal["coverage"] = "coverage"
-    drone_id: int
+    drone_id: DroneId
     home: Home | None
     footprints: list[Footprint]
 
@@ -147,7 +155,7 @@ class SightingSnapshot(_Message):
     """The header of a binary message carrying a sighting's snapshot crop."""
 
     type: Literal["sighting_snapshot"] = "sighting_snapshot"
-    sighting_id: str
+    sighting_id: SightingId
 
 
 class Ack(_Message):

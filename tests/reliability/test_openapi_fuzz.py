@@ -48,6 +48,16 @@ def api_schema(fuzzed: tuple[Station, dict[str, str]]) -> schemathesis.BaseSchem
     return schemathesis.openapi.from_url(f"{station.url}/openapi.json", wait_for_schema=30)
 
 
+def test_text_the_database_cannot_store_is_a_clear_422(fuzzed: tuple[Station, dict[str, str]]) -> None:
+    # First in this module: the fuzz below spends this address's login budget.
+    station, headers = fuzzed
+    r = httpx.post(f"{station.url}/api/auth/login", json={"username": "er\u0000in", "password": PASSWORD})
+    assert r.status_code == 422 and "cannot store" in r.json()["message"], r.text
+    assert PASSWORD not in r.text
+    r = httpx.get(f"{station.url}/api/sightings/abc%00defgh", headers=headers)
+    assert r.status_code in (404, 422), r.text
+
+
 def test_no_server_errors(
     api_schema: schemathesis.BaseSchema, fuzzed: tuple[Station, dict[str, str]]
 ) -> None:

@@ -188,3 +188,18 @@ def test_ground_station_datagram_parser_never_raises(data: bytes) -> None:
     listener = MavlinkListener("udpin:127.0.0.1:0", on_message=lambda _m: None)
     messages = listener._parse(data)
     assert isinstance(messages, list)
+
+
+@FAST
+@given(st.integers(), st.integers(), st.text(max_size=80))
+def test_agent_messages_stay_within_what_the_station_stores(drone: int, frame: int, sid: str) -> None:
+    fields = {"drone_id": drone, "frame_id": frame, "sighting_id": sid}
+    try:
+        s = protocol.Sighting.model_validate(
+            {**fields, "capture_time": 0.0, "pose": None,
+             "detection": {"x1": 0, "y1": 0, "x2": 1, "y2": 1, "score": 0.5, "detector": "t"}}
+        )  # fmt: skip
+    except ValidationError:
+        return
+    assert 1 <= s.drone_id <= 255 and 0 <= s.frame_id < 2**31
+    assert "\x00" not in s.sighting_id and s.sighting_id.isascii()

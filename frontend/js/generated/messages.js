@@ -558,6 +558,8 @@ export const SCHEMAS = {
     "description": "One person box in frame pixels.",
     "properties": {
       "detector": {
+        "maxLength": 64,
+        "pattern": "^[\\x20-\\x7e]*$",
         "title": "Detector",
         "type": "string"
       },
@@ -894,6 +896,8 @@ export const SCHEMAS = {
         "type": "number"
       },
       "frame_id": {
+        "maximum": 2147483647,
+        "minimum": 0,
         "title": "Frame Id",
         "type": "integer"
       },
@@ -956,6 +960,8 @@ export const SCHEMAS = {
         "description": "One person box in frame pixels.",
         "properties": {
           "detector": {
+            "maxLength": 64,
+            "pattern": "^[\\x20-\\x7e]*$",
             "title": "Detector",
             "type": "string"
           },
@@ -1103,10 +1109,15 @@ export const SCHEMAS = {
         "type": "array"
       },
       "drone_id": {
+        "description": "MAVLink system id",
+        "maximum": 255,
+        "minimum": 1,
         "title": "Drone Id",
         "type": "integer"
       },
       "frame_id": {
+        "maximum": 2147483647,
+        "minimum": 0,
         "title": "Frame Id",
         "type": "integer"
       },
