@@ -106,6 +106,22 @@ def test_every_mutating_route_needs_its_role(client: TestClient) -> None:
                 assert r.status_code not in (401, 403), (method, path, role, r.status_code, r.text)
 
 
+# Reads open to anyone: what the login page and a load balancer need.
+PUBLIC_READS = {"/api/health", "/api/session", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"}
+
+
+def test_every_read_needs_a_login(client: TestClient) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    reads = [p for p, ops in paths.items() if "get" in ops and p not in PUBLIC_READS]
+    assert reads
+    url = lambda p: _url(p).replace("{flight_id}", "1")  # noqa: E731
+    for path in reads:
+        r = client.get(url(path))
+        assert r.status_code == 401, (path, r.status_code, r.text[:200])
+    viewer = _headers(client, "viewer")
+    assert client.get("/api/drones", headers=viewer).status_code == 200
+
+
 def test_failed_logins_are_rate_limited(client: TestClient) -> None:
     for _ in range(10):
         r = client.post("/api/auth/login", json={"username": "viewer", "password": "wrong password"})
