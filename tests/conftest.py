@@ -22,6 +22,16 @@ def shared_data_dir() -> Path:
     return Path(os.environ.get("SEARCHLIGHT_DATA_DIR", REPO_ROOT.parent / "shared" / "data"))
 
 
+class FakeClock:
+    """A monotonic clock that moves only when a test sets ``now``."""
+
+    def __init__(self, now: float = 100.0) -> None:
+        self.now = now
+
+    def __call__(self) -> float:
+        return self.now
+
+
 def free_port(kind: int = socket.SOCK_STREAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))

@@ -3,14 +3,7 @@ from __future__ import annotations
 import math
 
 from backend.drones.state import DroneRegistry
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 100.0
-
-    def __call__(self) -> float:
-        return self.now
+from tests.conftest import FakeClock
 
 
 def _beat(reg: DroneRegistry, system_id: int = 1) -> bool:

@@ -9,20 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from backend.station import GroundStation
+from tests.conftest import FakeClock
 from tests.integration.backend.conftest import make_settings
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 mavlink = mavutil.mavlink
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.now = 1000.0
-
-    def __call__(self) -> float:
-        return self.now
 
 
 def _parsed(packet: bytes) -> Any:
@@ -34,7 +27,7 @@ def _parsed(packet: bytes) -> Any:
 def test_attitude_at_50_hz_goes_out_at_10_hz_and_the_last_one_too(tmp_path: Path) -> None:
     station = GroundStation(make_settings(tmp_path, map_enabled=False, live_rate_hz=10.0))
     station.open()
-    clock = Clock()
+    clock = FakeClock(1000.0)
     station.ingest.clock = clock
     sent: list[dict[str, Any]] = []
     station.hub.publish = lambda message, coalesce_key=None, relay=True: sent.append(  # type: ignore[method-assign]

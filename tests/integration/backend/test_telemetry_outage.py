@@ -14,14 +14,7 @@ from backend.drones.schemas import DroneLive
 from backend.flights import recorder as recorder_module
 from backend.flights.recorder import FlightRecorder
 from backend.models import TelemetrySample
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
+from tests.conftest import FakeClock
 
 
 def _live(drone_id: int) -> DroneLive:
@@ -38,7 +31,7 @@ def test_samples_wait_out_a_database_outage(
         drones_service.ensure(session, 5)
     # A database that is not there: the same schema, behind a URL nothing answers.
     gone = db.make_engine(f"sqlite:///{tmp_path / 'missing' / 'gone.sqlite3'}")
-    clock = Clock()
+    clock = FakeClock(0.0)
     recorder = FlightRecorder(sessionmaker(gone), tmp_path, 0.05, publish=lambda _m: None, clock=clock)
     monkeypatch.setattr(recorder_module, "MAX_PENDING_SAMPLES", 30)
 
