@@ -265,7 +265,6 @@ async def _phase(
     acked: set[str] = set()
     ack_ms: list[float] = []
     sent: list[str] = []
-    rest_ms: list[float] = []
     running = True
     jpeg_frame = os.urandom(20_000)
     jpeg_snap = os.urandom(4_000)
@@ -323,21 +322,6 @@ async def _phase(
                 await asyncio.sleep(0.05)
             reader.cancel()
 
-    async def rest(http: httpx.AsyncClient) -> None:
-        paths = [
-            "/api/sightings?limit=50",
-            "/api/drones",
-            "/api/sightings?min_score=0.5&limit=20&sort=-score",
-        ]
-        i = 0
-        while running:
-            started = time.monotonic()
-            r = await http.get(instances[i % len(instances)].url + paths[i % len(paths)])
-            r.raise_for_status()
-            rest_ms.append((time.monotonic() - started) * 1000)
-            i += 1
-            await asyncio.sleep(0.05)
-
     async def watch_rss() -> None:
         while True:
             for instance in instances:
@@ -371,14 +355,15 @@ async def _phase(
         sender.start()
         started = time.monotonic()
         agents = [asyncio.create_task(agent(i + 1)) for i in range(drones)]
-        rest_task = asyncio.create_task(rest(http))
+        rest = _RestPoller([i.url for i in instances])
         await asyncio.sleep(args.duration)
         running = False
         elapsed = time.monotonic() - started
         cpu = [(_cpu_s(i.process) - c) / elapsed * 100 for i, c in zip(instances, cpu_before, strict=True)]
         stop.set()
         after = await ingested(http)
-        rest_task.cancel()
+        rest_samples = await asyncio.to_thread(rest.finish)
+        rest_ms = [ms for _path, ms in rest_samples]
         await asyncio.gather(*agents, return_exceptions=True)
         acked_at = time.monotonic() - started
         fanout_ms = await asyncio.to_thread(browsers.finish)
@@ -404,6 +389,11 @@ async def _phase(
         "ingest_msgs_per_s": round((after - before) / elapsed, 1),
         "sightings_per_s": round(len(acked) / acked_at, 1),
         "rest_ms": {"p50": _percentile(rest_ms, 50), "p99": _percentile(rest_ms, 99)},
+        "rest_ms_by_path": {
+            path: {"p50": _percentile(v, 50), "max": _percentile(v, 100)}
+            for path in _RestPoller.PATHS
+            if (v := [ms for p, ms in rest_samples if p == path])
+        },
         "fanout_ms": {"p50": _percentile(fanout_ms, 50), "p99": _percentile(fanout_ms, 99)},
         "ack_ms": {"p50": _percentile(ack_ms, 50), "p99": _percentile(ack_ms, 99)},
         "peak_rss_mb": round(max(i.peak_rss for i in instances) / 2**20, 1),
@@ -462,6 +452,51 @@ class _Browsers:
         for worker in self.workers:
             worker.join(10)
         return samples
+
+
+class _RestPoller:
+    """The REST client, in a process of its own for the same reason as the browsers."""
+
+    PATHS = ("/api/sightings?limit=50", "/api/drones", "/api/sightings?min_score=0.5&limit=20&sort=-score")
+
+    def __init__(self, urls: list[str]) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self.stop = ctx.Event()
+        self.results: Any = ctx.Queue()
+        self.worker = ctx.Process(target=_rest_worker, args=(urls, self.stop, self.results), daemon=True)
+        self.worker.start()
+
+    def finish(self) -> list[tuple[str, float]]:
+        """(path, ms) of every request."""
+        self.stop.set()
+        kind, value = self.results.get(timeout=60)
+        self.worker.join(10)
+        if kind != "samples":
+            raise BenchUnavailableError(f"the REST poller failed: {value}")
+        return list(value)
+
+
+def _rest_worker(urls: list[str], stop: Any, results: Any) -> None:
+    """Polls the instances in turn, 20 requests a second; reports each request's path and time (ms)."""
+    import httpx
+
+    samples: list[tuple[str, float]] = []
+    try:
+        with httpx.Client(timeout=10) as http:
+            i = 0
+            while not stop.is_set():
+                path = _RestPoller.PATHS[i % len(_RestPoller.PATHS)]
+                started = time.monotonic()
+                http.get(urls[i % len(urls)] + path).raise_for_status()
+                samples.append((path, (time.monotonic() - started) * 1000))
+                i += 1
+                stop.wait(0.05)
+    except Exception as e:
+        results.put(("error", repr(e)))
+        return
+    results.put(("samples", samples))
 
 
 def _browser_worker(plan: list[tuple[str, bool, int]], tag: str, stop: Any, results: Any) -> None:

@@ -66,6 +66,9 @@ def serve(settings: GcsSettings, on_ready: Callable[[], None] | None = None) -> 
     from backend.app import create_app
     from backend.station import GroundStation
 
+    # REST handlers run in threads beside an event loop busy with many WebSockets: each database
+    # round trip gives up the GIL, and getting it back waited up to the 5 ms default interval.
+    sys.setswitchinterval(0.001)
     station = GroundStation(settings)
     station.open()
     sock = bind_tcp(settings.host, settings.port)
