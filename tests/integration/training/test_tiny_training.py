@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -125,19 +126,19 @@ def test_export_matches_the_pytorch_model(tmp_path: Path) -> None:
     np.testing.assert_allclose(logits, tc.numpy(), atol=1e-3)
 
 
+def _tiny_config(tmp_path: Path, **extra: Any) -> TrainConfig:
+    """A few steps on two-crop batches of the synthetic set: seconds on a CPU."""
+    return TrainConfig(
+        data=tmp_path, out_dir=tmp_path, stock_model=STOCK, batch=2, augment=small_augment(), log_every=0,
+        **extra,
+    )  # fmt: skip
+
+
 @pytest.mark.skipif(not STOCK.is_file(), reason="stock SSD not found")
 def test_a_seeded_run_repeats_exactly(tmp_path: Path) -> None:
     from drone_agent.training.train import train_model
 
-    cfg = TrainConfig(
-        data=tmp_path,
-        out_dir=tmp_path,
-        stock_model=STOCK,
-        steps=2,
-        batch=2,
-        augment=small_augment(),
-        log_every=0,
-    )
+    cfg = _tiny_config(tmp_path, steps=2)
     a = train_model(cfg, synthetic_set())
     b = train_model(cfg, synthetic_set())
     assert a[1] == b[1]
@@ -149,18 +150,7 @@ def test_a_seeded_run_repeats_exactly(tmp_path: Path) -> None:
 def test_the_best_held_out_checkpoint_is_the_one_kept(tmp_path: Path) -> None:
     from drone_agent.training.train import Holdout, train_model
 
-    cfg = TrainConfig(
-        data=tmp_path,
-        out_dir=tmp_path,
-        stock_model=STOCK,
-        steps=3,
-        batch=2,
-        augment=small_augment(),
-        eval_augment=small_augment(),
-        eval_every=1,
-        eval_crops=4,
-        log_every=0,
-    )
+    cfg = _tiny_config(tmp_path, steps=3, eval_augment=small_augment(), eval_every=1, eval_crops=4)
     held = synthetic_set(seed=1)
     model, _, _, _, scores = train_model(cfg, synthetic_set(), held)
     assert sorted(scores) == [1, 2, 3] and all(0.0 <= v <= 1.0 for v in scores.values())
