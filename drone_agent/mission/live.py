@@ -47,7 +47,13 @@ from drone_agent.geo.geolocate import (
 from drone_agent.mission.pilot import PositionGains, WaypointFollower
 from drone_agent.mission.planner import lawnmower
 from drone_agent.mission.run import MissionConfig, heading_errors, lane_spacing, world_for
-from drone_agent.mission.sensors import PositionFix, SimPositionSource, SimRangefinder, extrapolate
+from drone_agent.mission.sensors import (
+    PositionFix,
+    SimPositionSource,
+    SimRangefinder,
+    capture_pose,
+    extrapolate,
+)
 from drone_agent.sim.world import SPRITES, PlacedPerson, WorldConfig
 from drone_agent.vision.detectors.base import Detection, Frame
 
@@ -237,17 +243,7 @@ class MissionPilot:
         state = self.flight.snapshot()
         fix = self._fix
         if fix is not None and state.altitude_m is not None:
-            pos = extrapolate(fix, sample.sim_s)
-            pose = CapturePose(
-                state.roll_rad,
-                state.pitch_rad,
-                state.yaw_rad,
-                state.altitude_m,
-                pos[0],
-                pos[1],
-                state.rate_body_rps,
-                (fix.vn_mps, fix.ve_mps),
-            )
+            pose = capture_pose(state, extrapolate(fix, sample.sim_s), fix)
             with self._lock:
                 self._poses.append((sample.wall_s, pose))
         if self.fly:

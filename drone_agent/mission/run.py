@@ -33,6 +33,7 @@ from drone_agent.mission.sensors import (
     PositionNoise,
     SimPositionSource,
     SimRangefinder,
+    capture_pose,
     extrapolate,
 )
 from drone_agent.sim.camera import RenderPose, SimCamera
@@ -211,16 +212,7 @@ def run_mission(
         render_s += t1 - t0
         detect_s += t2 - t1
         frames += 1
-        pose = CapturePose(
-            state.roll_rad,
-            state.pitch_rad,
-            state.yaw_rad,
-            state.altitude_m,
-            pos[0],
-            pos[1],
-            state.rate_body_rps,
-            (fix.vn_mps, fix.ve_mps),
-        )
+        pose = capture_pose(state, pos, fix)
         grid.add(footprint(camera, pose, max_range), keep=False)
         frame_obs: list[Observation] = []
         raised: list[Sighting] = []

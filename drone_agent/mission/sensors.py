@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drone_agent.control.loop import VehicleState
+from drone_agent.geo.geolocate import CapturePose
 from drone_agent.sim.quad import QuadTruth
 
 
@@ -66,6 +68,17 @@ def extrapolate(fix: PositionFix, now_s: float, max_age_s: float = 1.0) -> tuple
     """The fix carried forward to ``now_s`` with its velocity (at most ``max_age_s``), north/east m."""
     dt = max(0.0, min(max_age_s, now_s - fix.time_s))
     return fix.north_m + fix.vn_mps * dt, fix.east_m + fix.ve_mps * dt
+
+
+def capture_pose(state: VehicleState, position_ne_m: tuple[float, float], fix: PositionFix) -> CapturePose:
+    """The pose a frame was taken at, as the drone knows it: attitude, rates and height from the
+    flight estimate (never the simulator's truth), position and velocity from the fix."""
+    if state.altitude_m is None:
+        raise ValueError("no height estimate yet: a frame cannot be placed")
+    return CapturePose(
+        state.roll_rad, state.pitch_rad, state.yaw_rad, state.altitude_m,
+        position_ne_m[0], position_ne_m[1], state.rate_body_rps, (fix.vn_mps, fix.ve_mps),
+    )  # fmt: skip
 
 
 class SimRangefinder:

@@ -29,6 +29,7 @@ from drone_agent.vision.detectors.base import (
 from drone_agent.vision.detectors.nms import nms
 from drone_agent.vision.detectors.onnx_ssd import onnx_session
 from drone_agent.vision.detectors.ssd import decode_boxes, sigmoid
+from drone_agent.vision.detectors.ssd_common import check_ssd_settings
 
 MANIFEST = "ssdlite_aerial.json"
 GRID_MULTIPLE = 16
@@ -89,16 +90,9 @@ class AerialConfig:
     warm_up: bool = True
 
     def __post_init__(self) -> None:
-        if self.variant not in ("fp32", "int8"):
-            raise StartupError(f"ssdlite-aerial variant must be fp32 or int8, not {self.variant!r}")
-        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
-            raise StartupError(f"threshold must be within 0..1, not {self.threshold}")
+        check_ssd_settings("ssdlite-aerial", self.variant, self.threshold, self.nms_iou, self.threads)
         if self.scale is not None and not 0.25 <= self.scale <= 3.0:
             raise StartupError(f"scale must be within 0.25..3, not {self.scale}")
-        if not 0.0 < self.nms_iou <= 1.0:
-            raise StartupError(f"nms_iou must be within (0, 1], not {self.nms_iou}")
-        if not 1 <= self.threads <= 16:
-            raise StartupError(f"threads must be within 1..16, not {self.threads}")
 
 
 def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, int, int]:

@@ -44,14 +44,21 @@ class SsdliteConfig:
     warm_up: bool = True
 
     def __post_init__(self) -> None:
-        if self.variant not in ("fp32", "int8"):
-            raise StartupError(f"ssdlite variant must be fp32 or int8, not {self.variant!r}")
-        if not 0.0 <= self.threshold <= 1.0:
-            raise StartupError(f"threshold must be within 0..1, not {self.threshold}")
-        if not 0.0 < self.nms_iou <= 1.0:
-            raise StartupError(f"nms_iou must be within (0, 1], not {self.nms_iou}")
-        if not 1 <= self.threads <= 16:
-            raise StartupError(f"threads must be within 1..16, not {self.threads}")
+        check_ssd_settings("ssdlite", self.variant, self.threshold, self.nms_iou, self.threads)
+
+
+def check_ssd_settings(
+    detector: str, variant: str, threshold: float | None, nms_iou: float, threads: int
+) -> None:
+    """The settings every SSD detector shares; a :class:`StartupError` naming the bad one."""
+    if variant not in ("fp32", "int8"):
+        raise StartupError(f"{detector} variant must be fp32 or int8, not {variant!r}")
+    if threshold is not None and not 0.0 <= threshold <= 1.0:
+        raise StartupError(f"threshold must be within 0..1, not {threshold}")
+    if not 0.0 < nms_iou <= 1.0:
+        raise StartupError(f"nms_iou must be within (0, 1], not {nms_iou}")
+    if not 1 <= threads <= 16:
+        raise StartupError(f"threads must be within 1..16, not {threads}")
 
 
 @dataclass(frozen=True, slots=True)
