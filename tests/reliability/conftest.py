@@ -7,7 +7,6 @@ restart it without disturbing anything else on the machine.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
@@ -27,12 +26,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
 from drone_agent import protocol
-from tests.conftest import Proc, ProcessGroup, free_port, free_udp_port, wait_http
+from tests.conftest import Proc, ProcessGroup, free_port, free_udp_port, fresh_pg_database, wait_http
 
 PG_BIN = Path(os.environ.get("SEARCHLIGHT_PG_BIN", "/usr/lib/postgresql/15/bin"))
-PG_ADMIN_URL = os.environ.get(
-    "SEARCHLIGHT_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
-)
 
 
 def until(predicate: Callable[[], object], timeout_s: float, what: str, log: Callable[[], str] = str) -> None:
@@ -90,31 +86,6 @@ def redis_server(tmp_path: Path) -> Iterator[RedisServer]:
 
 
 # --- PostgreSQL --------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def fresh_pg_database() -> Iterator[str]:
-    """A fresh database on the shared PostgreSQL server, dropped afterwards (skips if unreachable)."""
-    from sqlalchemy import text
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import OperationalError
-
-    from backend.db import make_engine
-
-    admin = make_engine(PG_ADMIN_URL)
-    name = f"searchlight_rel_{uuid.uuid4().hex[:10]}"
-    try:
-        with admin.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
-            conn.execute(text(f'CREATE DATABASE "{name}"'))
-    except OperationalError as e:
-        admin.dispose()
-        pytest.skip(f"PostgreSQL is not reachable at {make_url(PG_ADMIN_URL).render_as_string()}: {e.orig}")
-    try:
-        yield make_url(PG_ADMIN_URL).set(database=name).render_as_string(hide_password=False)
-    finally:
-        with admin.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
-            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        admin.dispose()
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from tests.integration.backend.conftest import PG_ADMIN_URL
+from tests.conftest import PG_ADMIN_URL
 from tests.reliability.conftest import RedisServer
 
 pytestmark = [pytest.mark.e2e, pytest.mark.postgres, pytest.mark.timeout(240)]
