@@ -15,6 +15,7 @@ import argparse
 import asyncio
 import contextlib
 import json
+import logging
 import os
 import socket
 import subprocess
@@ -28,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 
 def _free_port() -> int:
@@ -187,6 +190,9 @@ def run(args: argparse.Namespace) -> int:
         [float(r) * 1000 for r in args.rates_kbps.split(",")], args.stage_s, args.outage_s, args.frame_hz
     )
     print(json.dumps(result, indent=1))
+    if result["sightings_recorded"] == 0:
+        log.error("no sightings were recorded: the benchmark proved nothing about losing them")
+        return 1
     return 0 if result["sightings_lost"] == 0 else 1
 
 
@@ -223,6 +229,9 @@ def measure(rates_bps: list[float], stage_s: float, outage_s: float, frame_hz: f
             "--data-dir", str(work), "--frame-hz", str(frame_hz),
         ],
         stdout=subprocess.DEVNULL, stderr=agent_log,
+        # The synthetic camera, not the search mission: it shows a person every 2 s, so sightings
+        # flow steadily whatever the detector makes of the simulated field; the link is measured.
+        env={**os.environ, "SEARCHLIGHT_SIM_MISSION": "false"},
     )  # fmt: skip
     rss: list[float] = []
     try:
