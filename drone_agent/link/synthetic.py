@@ -11,6 +11,7 @@ import threading
 import time
 from collections.abc import Callable
 
+import cv2
 import numpy as np
 
 from drone_agent.protocol import Detection, Pose
@@ -33,7 +34,10 @@ class SyntheticCamera:
         self.person_every_s = person_every_s
         self.pose = pose
         self.rng = np.random.default_rng(seed)
-        tile = self.rng.integers(60, 150, size=(self.height * 2, self.width * 2, 3), dtype=np.uint8)
+        # Ground with texture at about 8 px, as grass and gravel seen from above: per-pixel noise would
+        # make every JPEG incompressible (~115 kB) and no real camera frame looks like that.
+        coarse = self.rng.integers(60, 150, size=(self.height // 4, self.width // 4, 3), dtype=np.uint8)
+        tile = cv2.resize(coarse, (self.width * 2, self.height * 2), interpolation=cv2.INTER_LINEAR)
         self.ground = np.ascontiguousarray(tile)
         self.frames = 0
         self._stop = threading.Event()
