@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend import db
 from backend.auth import redact
+from backend.auth.cache import LoginCache
 from backend.auth.ratelimit import login_limiter
 from backend.coverage.service import CoverageService
 from backend.drones.state import DroneRegistry
@@ -66,6 +67,7 @@ class GroundStation:
         self.engine: Engine = engine or db.make_engine(settings.resolved_database_url())
         self._owns_engine = engine is None
         self.sessions: sessionmaker[Session] = sessions or db.make_sessionmaker(self.engine)
+        self.logins = LoginCache()
         self.registry = DroneRegistry(link_timeout_s=settings.link_timeout_s)
         self.hub = LiveHub()
         self.listener = MavlinkListener(settings.mavlink, self._on_mavlink)

@@ -36,9 +36,28 @@ def is_loopback(host: str | None) -> bool:
 
 
 def auth_mode(station: GroundStation, session: Session) -> AuthMode:
-    if is_loopback(station.settings.host) and not service.has_operators(session):
+    if not is_loopback(station.settings.host) or station.logins.accounts_exist():
+        return "accounts"
+    if not service.has_operators(session):
         return "open-localhost"
+    station.logins.remember_accounts()
     return "accounts"
+
+
+def operator_of(station: GroundStation, session: Session, token: str) -> OperatorOut | None:
+    """Whose token this is (None: nobody's, or expired); a recently checked one from the cache.
+
+    The session connects only if the database is asked, so a cached login costs no round trip."""
+    cached = station.logins.operator(token)
+    if cached is not None:
+        return cached
+    found = service.operator_for_token(session, token)
+    if found is None:
+        return None
+    row, expires_at = found
+    operator = OperatorOut(username=row.username, role=row.role)  # type: ignore[arg-type]
+    station.logins.remember(token, operator, expires_at)
+    return operator
 
 
 def token_of(conn: HTTPConnection, allow_query: bool = False) -> str | None:
@@ -60,9 +79,9 @@ def identify(
     station: GroundStation = conn.app.state.station
     token = token_of(conn, allow_query)
     if token:
-        operator = service.operator_for_token(session, token)
+        operator = operator_of(station, session, token)
         if operator is not None:
-            return auth_mode(station, session), OperatorOut(username=operator.username, role=operator.role)  # type: ignore[arg-type]
+            return auth_mode(station, session), operator
     mode = auth_mode(station, session)
     client = conn.client.host if conn.client else None
     if mode == "open-localhost" and is_loopback(client):

@@ -35,10 +35,11 @@ def login(
 
 
 @router.post("/api/auth/logout", status_code=204)
-def logout(request: Request, response: Response, session: SessionDep) -> None:
+def logout(request: Request, response: Response, session: SessionDep, station: StationDep) -> None:
     token = token_of(request)
     if token:
         service.logout(session, token)
+        station.logins.forget(token)
     response.delete_cookie(COOKIE_NAME, path="/")
 
 

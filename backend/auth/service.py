@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import secrets
-from datetime import timedelta
+from datetime import datetime, timedelta
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
@@ -20,7 +20,8 @@ _hasher = PasswordHasher()
 _DUMMY_HASH = _hasher.hash("not a password")
 
 
-def _sha256(token: str) -> str:
+def token_digest(token: str) -> str:
+    """Tokens are stored (and cached) only as their digest."""
     return hashlib.sha256(token.encode()).hexdigest()
 
 
@@ -57,7 +58,7 @@ def login(session: Session, username: str, password: str, hours: float) -> tuple
     now = utcnow()
     session.add(
         OperatorToken(
-            token_sha256=_sha256(token),
+            token_sha256=token_digest(token),
             operator_id=operator.id,
             created_at=now,
             expires_at=now + timedelta(hours=hours),
@@ -66,14 +67,16 @@ def login(session: Session, username: str, password: str, hours: float) -> tuple
     return token, operator
 
 
-def operator_for_token(session: Session, token: str) -> Operator | None:
+def operator_for_token(session: Session, token: str) -> tuple[Operator, datetime] | None:
+    """The operator a live token belongs to, and when the token expires."""
     query = (
-        select(Operator)
+        select(Operator, OperatorToken.expires_at)
         .join(OperatorToken, OperatorToken.operator_id == Operator.id)
-        .where(OperatorToken.token_sha256 == _sha256(token), OperatorToken.expires_at > utcnow())
+        .where(OperatorToken.token_sha256 == token_digest(token), OperatorToken.expires_at > utcnow())
     )
-    return session.scalar(query)
+    row = session.execute(query).first()
+    return None if row is None else (row[0], row[1])
 
 
 def logout(session: Session, token: str) -> None:
-    session.execute(delete(OperatorToken).where(OperatorToken.token_sha256 == _sha256(token)))
+    session.execute(delete(OperatorToken).where(OperatorToken.token_sha256 == token_digest(token)))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import httpx
 import pytest
+from sqlalchemy import Engine, event
 from starlette.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
@@ -86,6 +87,30 @@ def test_login_cookie_logout_and_wrong_password(client: TestClient, station: Gro
         client.get("/api/sightings", headers={"Authorization": f"Bearer {r.json()['token']}"}).status_code
         == 401
     )
+
+
+def test_a_login_checked_moments_ago_costs_no_database_query(
+    client: TestClient, station: GroundStation, engine: Engine
+) -> None:
+    _add(station, "otto", "operator")
+    otto = _login(client, "otto")
+    statements: list[str] = []
+
+    def record(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
+        statements.append(statement)
+
+    event.listen(engine, "before_cursor_execute", record)
+    try:
+        assert client.get("/api/drones", headers=otto).status_code == 200
+        first = len(statements)
+        assert client.get("/api/drones", headers=otto).status_code == 200
+        assert first >= 1 and len(statements) == first  # the token lookup ran once
+        # A logout is seen at once by this instance, cache or not.
+        assert client.post("/api/auth/logout", headers=otto).status_code == 204
+        client.cookies.clear()
+        assert client.get("/api/drones", headers=otto).status_code == 401
+    finally:
+        event.remove(engine, "before_cursor_execute", record)
 
 
 def test_websocket_origin_and_login(client: TestClient, station: GroundStation) -> None:
