@@ -12,18 +12,22 @@ from backend.drones.state import DroneRegistry
 from backend.station import GroundStation
 
 
-def get_station(request: Request) -> GroundStation:
+# Dependencies that only look something up are coroutines: FastAPI runs a plain function in a
+# worker thread, and under load each such hop costs milliseconds waiting for the GIL.
+async def get_station(request: Request) -> GroundStation:
     station: GroundStation = request.app.state.station
     return station
 
 
-def get_registry(request: Request) -> DroneRegistry:
-    return get_station(request).registry
+async def get_registry(request: Request) -> DroneRegistry:
+    station: GroundStation = request.app.state.station
+    return station.registry
 
 
 def get_session(request: Request) -> Iterator[Session]:
     """One session per request; it owns the transaction (commit on success, roll back on error)."""
-    with get_station(request).sessions() as session, session.begin():
+    station: GroundStation = request.app.state.station
+    with station.sessions() as session, session.begin():
         yield session
 
 

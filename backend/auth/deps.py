@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from typing import Annotated
 
 from fastapi import Depends
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
 from backend.auth import service
@@ -89,11 +90,21 @@ def identify(
     return mode, None
 
 
-def _current(conn: HTTPConnection) -> OperatorOut:
+def _identify_in_session(conn: HTTPConnection) -> OperatorOut | None:
     # Its own short session: a request that then waits on a drone must not hold a connection.
     station: GroundStation = conn.app.state.station
     with station.sessions() as session, session.begin():
-        _mode, operator = identify(conn, session)
+        return identify(conn, session)[1]
+
+
+async def _current(conn: HTTPConnection) -> OperatorOut:
+    # On the event loop when the login was checked moments ago: under load, a hop to a worker
+    # thread and back costs more than the check.
+    station: GroundStation = conn.app.state.station
+    token = token_of(conn)
+    operator = station.logins.operator(token) if token else None
+    if operator is None:
+        operator = await run_in_threadpool(_identify_in_session, conn)
     if operator is None:
         raise UnauthorizedError("log in first (POST /api/auth/login)")
     return operator
@@ -102,8 +113,8 @@ def _current(conn: HTTPConnection) -> OperatorOut:
 CurrentOperator = Annotated[OperatorOut, Depends(_current)]
 
 
-def require(role: Role) -> Callable[[OperatorOut], OperatorOut]:
-    def check(operator: CurrentOperator) -> OperatorOut:
+def require(role: Role) -> Callable[[OperatorOut], Awaitable[OperatorOut]]:
+    async def check(operator: CurrentOperator) -> OperatorOut:
         if ROLE_RANK[operator.role] < ROLE_RANK[role]:
             raise ForbiddenError(f"this needs the {role} role; {operator.username} is a {operator.role}")
         return operator

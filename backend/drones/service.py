@@ -19,11 +19,12 @@ def list_known(session: Session) -> list[Drone]:
     return list(session.scalars(select(Drone).order_by(Drone.id)))
 
 
-def ensure(session: Session, system_id: int) -> None:
-    """Make sure the drone has a row, whichever writer (MAVLink or agent stream) hears it first."""
+def ensure(session: Session, *system_ids: int) -> None:
+    """Make sure each drone has a row, whichever writer (MAVLink or agent stream) hears it first;
+    one statement for them all."""
     now = utcnow()
     insert_ignoring_duplicates(
         session,
         Drone.__table__,  # type: ignore[arg-type]
-        [{"id": system_id, "name": f"drone {system_id}", "first_seen": now, "last_seen": now}],
+        [{"id": i, "name": f"drone {i}", "first_seen": now, "last_seen": now} for i in sorted({*system_ids})],
     )

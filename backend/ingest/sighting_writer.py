@@ -143,14 +143,22 @@ def store_batch(station: GroundStation, batch: list[Durable], snapshots: list[tu
     finds it), then snapshots."""
     sightings = [s for s in batch if isinstance(s, protocol.Sighting)]
     updates = [u for u in batch if isinstance(u, protocol.SightingUpdate)]
+    latest = dict(snapshots)  # a resent snapshot: the last copy
     with transaction(station.sessions) as session:
-        ids = service.ingest(
-            session, sightings, station.geolocator, station.frame_size, station.recorder.flight_of
+        ingested = service.ingest(
+            session, sightings, station.geolocator, station.frame_size, station.recorder.flight_of, latest
         )
-        ids += service.apply_updates(session, updates)
+        updated = service.apply_updates(session, updates)
         session.flush()
-        attached = service.attach_snapshots(session, snapshots)
-        for sighting_id in {i for i, _ in snapshots} - set(attached):
+        # Snapshots of sightings stored before this batch; the others went in with their sighting.
+        late = [(i, jpeg) for i, jpeg in latest.items() if i not in ingested.new]
+        known = set(ingested.new) | set(service.attach_snapshots(session, late))
+        attached = [i for i, _ in snapshots if i in known]
+        for sighting_id in latest.keys() - known:
             log.warning("snapshot for unknown sighting %s dropped", sighting_id)
-        changed = dict.fromkeys([*ids, *attached])
-        return [service.to_out(r) for r in service.get_many(session, list(changed))], attached
+        changed = list(dict.fromkeys([*ingested.changed, *updated, *attached]))
+        # Read back only what this transaction changed in rows that existed before it.
+        as_inserted = {i: r for i, r in ingested.new.items() if i not in updated}
+        reread = {r.id: r for r in service.get_many(session, [i for i in changed if i not in as_inserted])}
+        rows = {**reread, **as_inserted}
+        return [service.to_out(rows[i]) for i in changed if i in rows], attached

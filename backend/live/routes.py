@@ -23,6 +23,10 @@ router = APIRouter()
 
 SEND_TIMEOUT_S = 5.0
 BATCH_LIMIT = 200
+# A batching client gets at most one message per interval: what arrives meanwhile goes in the next
+# batch. At 20 drones a browser is sent some 300 messages a second; one send per message cost the
+# station (and the browser) more than the messages themselves.
+BATCH_INTERVAL_S = 0.025
 
 
 @router.get("/api/health", tags=["live"], responses={503: {"description": "degraded"}})
@@ -69,6 +73,8 @@ async def live(websocket: WebSocket) -> None:
                     break
                 # A client that stops reading must not hold its sender forever.
                 await asyncio.wait_for(_send_all(websocket, getter.result()), SEND_TIMEOUT_S)
+                if batching:
+                    await asyncio.sleep(BATCH_INTERVAL_S)
         finally:
             receiver.cancel()
             with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect):

@@ -26,7 +26,7 @@ router = APIRouter(prefix="/api/sightings", tags=["sightings"])
 EXPORT_LIMIT = 100_000
 
 
-def sighting_filter(
+async def sighting_filter(
     flight: FlightFilter = None,
     drone: DroneFilter = None,
     status: Annotated[list[ReviewStatus] | None, Query(description="repeat for several")] = None,

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
@@ -59,19 +60,29 @@ def _utc(unix_s: float) -> datetime:
     return datetime.fromtimestamp(unix_s, UTC)
 
 
+@dataclass
+class Ingested:
+    changed: list[str] = field(default_factory=list)
+    """Ids of the sightings that are new or gained an observation, in arrival order."""
+    new: dict[str, Sighting] = field(default_factory=dict)
+    """The new ones as stored (not attached to the session): nothing to read back."""
+
+
 def ingest(
     session: Session,
     sightings: Sequence[protocol.Sighting],
     geolocator: Geolocator,
     frame_size: Callable[[int], tuple[float, float]],
     flight_of: Callable[[int], int | None],
-) -> list[str]:
-    """Store sightings; a resent id is harmless. Returns the ids that are new or gained an observation."""
+    snapshots: Mapping[str, bytes] | None = None,
+) -> Ingested:
+    """Store sightings; a resent id is harmless. A new sighting whose snapshot is in ``snapshots``
+    is stored with it, in the same statement."""
     if not sightings:
-        return []
+        return Ingested()
+    snapshots = snapshots or {}
     now = utcnow()
-    for drone_id in sorted({s.drone_id for s in sightings}):
-        drones_service.ensure(session, drone_id)
+    drones_service.ensure(session, *(s.drone_id for s in sightings))
     rows: list[dict[str, Any]] = []
     for s in sightings:
         det = s.detection
@@ -89,7 +100,8 @@ def ingest(
                 "y2": det.y2,
                 "score": det.score,
                 "detector": det.detector,
-                "has_snapshot": False,
+                "snapshot": snapshots.get(s.sighting_id),
+                "has_snapshot": s.sighting_id in snapshots,
                 "lat_deg": fix.lat_deg if fix else None,
                 "lon_deg": fix.lon_deg if fix else None,
                 "north_m": fix.north_m if fix else None,
@@ -139,7 +151,10 @@ def ingest(
             .values(score=best[sighting_id], updated_at=now)
         )
     changed = new_ids | observed
-    return list(dict.fromkeys(s.sighting_id for s in sightings if s.sighting_id in changed))
+    return Ingested(
+        changed=list(dict.fromkeys(s.sighting_id for s in sightings if s.sighting_id in changed)),
+        new={r["id"]: Sighting(**r) for r in unique if r["id"] in new_ids},
+    )
 
 
 def apply_updates(session: Session, updates: Sequence[protocol.SightingUpdate]) -> list[str]:
