@@ -203,3 +203,26 @@ def test_a_page_that_asks_for_batches_gets_what_is_ready_at_once(client: TestCli
                     parts = [message]
                 seen += [p["data"]["id"] for p in parts if p["type"] == "sighting"]
     assert batches >= 1 and sorted(seen) == sorted(s.sighting_id for s in many)
+
+
+def test_store_batch_snapshots_with_their_sighting_later_or_for_nobody(station: GroundStation) -> None:
+    from backend.ingest.sighting_writer import store_batch
+
+    first, second = sighting(has_snapshot=True), sighting(has_snapshot=True)
+    # The snapshot in the same batch goes in with its sighting; what is returned is what is stored.
+    changed, attached = store_batch(station, [first, second], [(first.sighting_id, JPEG)])
+    assert attached == [first.sighting_id]
+    with transaction(station.sessions) as session:
+        stored = {
+            r.id: service.to_out(r)
+            for r in service.get_many(session, [first.sighting_id, second.sighting_id])
+        }
+    assert {o.id: o for o in changed} == stored
+    assert stored[first.sighting_id].has_snapshot and not stored[second.sighting_id].has_snapshot
+    # A later batch: the snapshot of a sighting stored before, and one of a sighting never sent.
+    changed, attached = store_batch(station, [], [(second.sighting_id, JPEG + b"2"), ("nobody", JPEG)])
+    assert attached == [second.sighting_id]
+    assert [o.id for o in changed] == [second.sighting_id] and changed[0].has_snapshot
+    with transaction(station.sessions) as session:
+        assert service.snapshot(session, second.sighting_id) == JPEG + b"2"
+        assert service.snapshot(session, first.sighting_id) == JPEG
