@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import getpass
 import logging
 import sys
@@ -73,6 +74,10 @@ def serve(settings: GcsSettings, on_ready: Callable[[], None] | None = None) -> 
     station.open()
     sock = bind_tcp(settings.host, settings.port)
     app = create_app(station)
+    # What startup built lives as long as the process: frozen out of the collector's sight, a full
+    # collection under load paused everything for ~15 ms instead of ~140 ms.
+    gc.collect()
+    gc.freeze()
     # No per-message deflate: it compressed every message once per browser (the same message
     # again for each), JPEG frames included, which do not compress; it took half the event loop's
     # time under load.
