@@ -65,37 +65,31 @@ class Outbox:
         self._ready.set()
 
     async def get(self) -> Message:
-        while True:
-            if self.overflowed:
-                raise ClientTooSlowError
-            # Durable messages first: an alert must not wait behind telemetry.
-            if self._durable:
-                return self._durable.popleft()
-            if self._coalesced:
-                return self._coalesced.popitem(last=False)[1]
-            self._ready.clear()
-            await self._ready.wait()
+        return (await self.get_many(1))[0]
 
     async def get_many(self, limit: int) -> list[Message]:
         """Everything ready, up to ``limit`` (at least one: waits for it), durable messages first."""
-        first = await self.get()
-        out = [first]
-        while len(out) < limit and (self._durable or self._coalesced):
-            out.append(self._durable.popleft() if self._durable else self._coalesced.popitem(last=False)[1])
-        return out
+        return [message for message, _key in await self.get_many_with_keys(limit)]
 
-    async def get_with_key(self) -> tuple[Message, str | None]:
-        """Like :meth:`get`, with the coalescing key (None: durable); for relays to other instances."""
-        while True:
+    async def get_many_with_keys(self, limit: int) -> list[tuple[Message, str | None]]:
+        """Like :meth:`get_many`, with each coalescing key (None: durable); for relays to other
+        instances."""
+        while not (self._durable or self._coalesced):
             if self.overflowed:
                 raise ClientTooSlowError
-            if self._durable:
-                return self._durable.popleft(), None
-            if self._coalesced:
-                key, message = self._coalesced.popitem(last=False)
-                return message, key
             self._ready.clear()
             await self._ready.wait()
+        if self.overflowed:
+            raise ClientTooSlowError
+        out: list[tuple[Message, str | None]] = []
+        while len(out) < limit and (self._durable or self._coalesced):
+            # Durable messages first: an alert must not wait behind telemetry.
+            if self._durable:
+                out.append((self._durable.popleft(), None))
+            else:
+                key, message = self._coalesced.popitem(last=False)
+                out.append((message, key))
+        return out
 
     def reset(self) -> int:
         """Forget the durable backlog after an overflow; returns how many messages were dropped."""

@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_CHANNEL = "searchlight:live"
 RELAY_MAX_DURABLE = 10_000
+PUBLISH_BATCH = 500
 RECONNECT_MIN_S = 0.2
 RECONNECT_MAX_S = 5.0
 
@@ -131,13 +132,17 @@ class RedisBridge:
             try:
                 while True:
                     try:
-                        message, key = await outbox.get_with_key()
+                        ready = await outbox.get_many_with_keys(PUBLISH_BATCH)
                     except ClientTooSlowError:
                         # Redis was away for long: what overflowed is gone, browsers re-sync over REST.
                         self.counters.dropped += outbox.reset()
                         continue
-                    await client.publish(self.channel, encode(self.instance_id, message, key))
-                    self.counters.published += 1
+                    # Everything ready in one round trip: one PUBLISH each, in a pipeline.
+                    pipe = client.pipeline(transaction=False)
+                    for message, key in ready:
+                        pipe.publish(self.channel, encode(self.instance_id, message, key))
+                    await pipe.execute()
+                    self.counters.published += len(ready)
                     delay = RECONNECT_MIN_S
             except (RedisError, OSError) as e:
                 self._set_state("unreachable", str(e) or type(e).__name__)
