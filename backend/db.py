@@ -46,7 +46,11 @@ def make_engine(url: str) -> Engine:
             engine = create_engine(parsed, connect_args={"check_same_thread": False})
             event.listen(engine, "connect", _sqlite_pragmas)
         else:
-            engine = create_engine(parsed, pool_pre_ping=True, pool_size=10, max_overflow=20)
+            # No ping before each checkout: it was one more round trip per request and per
+            # transaction. A connection the server dropped fails its statement instead (a 503, or
+            # a retry in ingest), and that invalidates the whole pool, so one restart costs one
+            # failed request per thread at most; recycling covers idle timeouts on the way.
+            engine = create_engine(parsed, pool_recycle=1800, pool_size=10, max_overflow=20)
     except (ArgumentError, ImportError) as e:
         raise StartupError(f"bad database URL {parsed.render_as_string(hide_password=True)}: {e}") from e
     return engine

@@ -6,7 +6,7 @@ from fastapi import FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import DataError
+from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 
 
 class ApiError(Exception):
@@ -33,6 +33,17 @@ def install_error_handlers(app: FastAPI) -> None:
         # the statement's parameters could hold a password.
         reason = str(exc.orig).splitlines()[0] if exc.orig is not None else "invalid value"
         return JSONResponse({"message": f"a value the database cannot store: {reason}"}, status_code=422)
+
+    @app.exception_handler(OperationalError)
+    @app.exception_handler(InterfaceError)
+    async def _database_down(_request: Request, _exc: Exception) -> JSONResponse:
+        # The database is away (restarting, say) or dropped this connection: worth a retry, and
+        # the page shows the degraded state from /api/health meanwhile.
+        return JSONResponse(
+            {"message": "the database is unreachable; try again in a moment"},
+            status_code=503,
+            headers={"Retry-After": "2"},
+        )
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:

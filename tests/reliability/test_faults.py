@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import httpx
 import psutil  # type: ignore[import-untyped]
 import pytest
 from websockets.sync.client import connect
@@ -109,10 +110,15 @@ def test_postgres_restart_under_load_pauses_and_loses_nothing(
             10, "the browser was not told",
         )  # fmt: skip
         acked_while_down = len(agent.acked)
+        down = httpx.get(f"{gcs.url}/api/sightings", timeout=10)
+        assert down.status_code == 503 and "database is unreachable" in down.json()["message"]
         time.sleep(3.0)  # the outage itself
         assert len(agent.acked) == acked_while_down, "acknowledged while the database was down"
         pg.start()
         until(lambda: gcs.health()["status"] == "ok", 30, "no recovery", gcs.proc.log)
+        # The pool's connections died with the server: at most the first request after it fails.
+        codes = [httpx.get(f"{gcs.url}/api/sightings", timeout=10).status_code for _ in range(5)]
+        assert codes[1:] == [200] * 4, codes
         until(lambda: len(agent.acked) > acked_while_down + 20, 30, "ingest did not resume", gcs.proc.log)
         stop.set()
         sender.join(5)
