@@ -72,10 +72,15 @@ def test_agent_mission_reports_a_located_sighting_and_the_searched_area(
     pos = sighting["position"]
     assert pos["relative"] is False and pos["lat_deg"] is not None
     assert pos["radius_m"] is not None and 0.0 < pos["radius_m"] < 10.0
-    assert (
-        sighting["has_snapshot"]
-        or httpx.get(f"{gcs.url}/api/sightings/{sighting['id']}", timeout=10).json()["has_snapshot"]
-    )
+    # The snapshot is a message of its own, after the sighting: under load it may be a moment behind.
+    has_snapshot = sighting["has_snapshot"]
+    snapshot_deadline = time.monotonic() + 15
+    while not has_snapshot and time.monotonic() < snapshot_deadline:
+        time.sleep(0.5)
+        has_snapshot = httpx.get(f"{gcs.url}/api/sightings/{sighting['id']}", timeout=10).json()[
+            "has_snapshot"
+        ]
+    assert has_snapshot, "the sighting's snapshot never arrived"
     print(f"sighting {err:.2f} m from the person after {time.monotonic() - started:.0f} s")
 
     # The searched area: GeoJSON that parses, with polygons on the globe, and a share of the area.
