@@ -16,14 +16,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drone_agent.vision.detectors.aerial_ssd import AerialConfig, AerialSsdDetector
+from drone_agent.vision.detectors.aerial_ssd import AerialConfig, create_aerial
+from drone_agent.vision.detectors.base import Detector
 from drone_agent.vision.evaluate import LabelledImage, ScoredBoxes, evaluate, load_dataset, match
 
 MIN_SCORE = 0.05
 THRESHOLDS = tuple(round(0.05 + 0.01 * i, 2) for i in range(91))
 
 
-def run_detector(det: AerialSsdDetector, images: list[LabelledImage]) -> tuple[list[ScoredBoxes], float]:
+def run_detector(det: Detector, images: list[LabelledImage]) -> tuple[list[ScoredBoxes], float]:
     """Detections on every image, and the mean milliseconds per image."""
     found = []
     total = 0.0
@@ -65,6 +66,21 @@ def f2_by_threshold(
     return out
 
 
+def choose_threshold(
+    found: list[ScoredBoxes],
+    truths: list[np.ndarray],
+    empty_found: list[ScoredBoxes],
+    max_false_alarms: float = 0.5,
+) -> float:
+    """The rule: max F2 on the validation detections among thresholds with at most
+    ``max_false_alarms`` per empty training frame (the highest threshold when none qualifies)."""
+    curve = f2_by_threshold(found, truths)
+    allowed = [t for t in THRESHOLDS if false_alarms_per_frame(empty_found, t) <= max_false_alarms] or [
+        THRESHOLDS[-1]
+    ]
+    return max(allowed, key=lambda t: (curve[t][2], t))
+
+
 def report(
     found: list[ScoredBoxes], images: list[LabelledImage], threshold: float, ms: float
 ) -> dict[str, Any]:
@@ -90,7 +106,8 @@ def report(
 def choose_and_record(
     manifest_path: Path, val_dir: Path, train_dir: Path, threads: int = 1, max_false_alarms: float = 0.5
 ) -> dict[str, Any]:
-    """Evaluate fp32 (and int8) at native scale, choose the threshold, write both into the manifest."""
+    """Evaluate fp32 (and int8) in the manifest's mode (scale, proposals), choose the threshold,
+    write both into the manifest."""
     manifest = json.loads(manifest_path.read_text())
     val = load_dataset(val_dir)
     empty = [im for im in load_dataset(train_dir) if len(im.persons) == 0]
@@ -99,7 +116,7 @@ def choose_and_record(
     variants = ["fp32"] + (["int8"] if "int8" in manifest else [])
     found_by: dict[str, tuple[list[ScoredBoxes], float, list[ScoredBoxes]]] = {}
     for variant in variants:
-        det = AerialSsdDetector(
+        det = create_aerial(
             AerialConfig(
                 variant=variant, threshold=MIN_SCORE, threads=threads, manifest_path=str(manifest_path)
             )
@@ -107,17 +124,16 @@ def choose_and_record(
         found, ms = run_detector(det, val)
         neg, _ = run_detector(det, empty)
         found_by[variant] = (found, ms, neg)
-    found, ms, neg = found_by["fp32"]
-    curve = f2_by_threshold(found, truths)
-    allowed = [t for t in THRESHOLDS if false_alarms_per_frame(neg, t) <= max_false_alarms] or [
-        THRESHOLDS[-1]
-    ]
-    threshold = max(allowed, key=lambda t: (curve[t][2], t))
+    found, _, neg = found_by["fp32"]
+    threshold = choose_threshold(found, truths, neg, max_false_alarms)
+    old = manifest.get("operating_point", {})
+    mode = "whole frame" if not old.get("proposals") else "colour-anomaly proposals on zoomed crops"
     manifest["operating_point"] = {
         "threshold": threshold,
-        "scale": manifest.get("operating_point", {}).get("scale", 1.0),
+        "scale": old.get("scale", 1.0),
         "tiles": None,
-        "rule": "whole frame at native resolution; the threshold maximising F2 on the validation set "
+        "proposals": old.get("proposals"),
+        "rule": f"{mode} at the manifest's scale; the threshold maximising F2 on the validation set "
         f"with at most {max_false_alarms} false alarms per empty training frame",
         "chosen_on": val_dir.name,
     }

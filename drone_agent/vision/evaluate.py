@@ -218,3 +218,17 @@ def evaluate(
         images=len(truths),
         persons=m.n_positive,
     )
+
+
+def centres_covered(
+    persons: npt.NDArray[np.float64], crops: Sequence[tuple[int, int, int, int]]
+) -> npt.NDArray[np.bool_]:
+    """Which persons (N x 4 boxes) have their centre inside some crop (x1, y1, x2, y2): the most a
+    detector that looks only at those crops can find (a proposal stage's recall)."""
+    if len(persons) == 0 or not crops:
+        return np.zeros(len(persons), bool)
+    c = np.asarray(crops, dtype=np.float64)
+    cx = (persons[:, 0] + persons[:, 2])[:, None] / 2
+    cy = (persons[:, 1] + persons[:, 3])[:, None] / 2
+    inside = (cx >= c[:, 0]) & (cx < c[:, 2]) & (cy >= c[:, 1]) & (cy < c[:, 3])
+    return np.asarray(inside.any(axis=1))

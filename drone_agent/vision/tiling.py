@@ -140,12 +140,31 @@ class TiledDetector(Detector):
 @dataclass(frozen=True, slots=True)
 class ProposalConfig:
     crop: int = 96
-    """Side of the crop around each proposal, in frame pixels (magnified ~3x into the 300 px input)."""
+    """Side of the crop around each proposal, in frame pixels."""
     max_proposals: int = 24
+    zoom: float = 1.0
+    """Each crop is enlarged this much before the detector sees it (a detector with a fixed input,
+    like the stock SSD's 300 px, magnifies it anyway: 1.0 leaves that to it)."""
+    whole_frame: bool = True
+    """Also run the detector on the whole frame (it keeps the people no crop holds in full)."""
     anomaly_quantile: float = 0.995
     """Pixels whose colour distance from the frame's own statistics exceeds this quantile are anomalous."""
     downscale: int = 4
     """The anomaly map is computed on a frame this many times smaller (it only has to find blobs)."""
+
+    def __post_init__(self) -> None:
+        if not 16 <= self.crop <= 1024:
+            raise StartupError(f"proposal crop must be within 16..1024 px, not {self.crop}")
+        if not 1 <= self.max_proposals <= 256:
+            raise StartupError(f"max_proposals must be within 1..256, not {self.max_proposals}")
+        if not 1.0 <= self.zoom <= 4.0:
+            raise StartupError(f"proposal zoom must be within 1..4, not {self.zoom}")
+        if not 0.5 <= self.anomaly_quantile < 1.0:
+            raise StartupError(
+                f"anomaly_quantile must be within 0.5..1 (exclusive), not {self.anomaly_quantile}"
+            )
+        if not 1 <= self.downscale <= 16:
+            raise StartupError(f"proposal downscale must be within 1..16, not {self.downscale}")
 
 
 def colour_anomaly_proposals(frame_bgr: Frame, cfg: ProposalConfig) -> list[tuple[int, int, float]]:
@@ -176,9 +195,33 @@ def colour_anomaly_proposals(frame_bgr: Frame, cfg: ProposalConfig) -> list[tupl
     return blobs[: cfg.max_proposals]
 
 
+def proposal_boxes(
+    frame_hw: tuple[int, int], centres: list[tuple[int, int, float]], crop: int
+) -> list[tuple[int, int, int, int]]:
+    """(x1, y1, x2, y2) crops of side ``crop`` (at most the frame's) centred on each proposal,
+    shifted inside the frame, so every crop has the same size and they batch together."""
+    h, w = frame_hw
+    c = min(crop, h, w)
+    boxes = []
+    for x, y, _ in centres:
+        x1 = int(np.clip(x - c // 2, 0, w - c))
+        y1 = int(np.clip(y - c // 2, 0, h - c))
+        boxes.append((x1, y1, x1 + c, y1 + c))
+    return boxes
+
+
+def crop_to_frame(d: Detection, origin: tuple[int, int], zoom: float, name: str) -> Detection:
+    """A detection on a crop enlarged ``zoom`` times, in the coordinates of the frame it came from."""
+    x0, y0 = origin
+    return Detection(
+        d.x1 / zoom + x0, d.y1 / zoom + y0, d.x2 / zoom + x0, d.y2 / zoom + y0, d.score, d.label, name
+    )
+
+
 class ProposalDetector(Detector):
-    """A cheaper cascade than full tiling: colour-anomaly proposals, each verified by the SSD on a
-    small crop (so magnified into the network input), plus an optional whole-frame pass."""
+    """A cheaper cascade than full tiling: colour-anomaly proposals, each verified by the detector on
+    a small crop (magnified, so a 15-30 px person reaches the sizes it finds best), plus an
+    optional whole-frame pass; boxes from all passes are merged as for tiles."""
 
     def __init__(
         self,
@@ -187,42 +230,46 @@ class ProposalDetector(Detector):
         max_proposals: int = 24,
         whole_frame: bool = True,
         merge_iou: float = 0.5,
+        zoom: float = 1.0,
     ) -> None:
         super().__init__()
-        self.cfg = ProposalConfig(crop=crop, max_proposals=max_proposals)
-        self.whole_frame = whole_frame
+        self.cfg = ProposalConfig(crop=crop, max_proposals=max_proposals, zoom=zoom, whole_frame=whole_frame)
         self.merge_iou = merge_iou
         self.inner = detector
-        self.name = f"{detector.name}-rx{crop}"
+        self.name = f"{detector.name}-rx{crop}" + (f"x{zoom:g}" if zoom != 1.0 else "")
         self.runtime = detector.runtime
         self.threads = detector.threads
         self.timer = detector.timer
+        self.operating_point = getattr(detector, "operating_point", None)
+        """The inner detector's, so a caller reading the mode finds it on the wrapper too."""
         self.crops_per_frame = 0
 
     def detect(self, frame_bgr: Frame) -> list[Detection]:
+        import cv2
+
         h, w = frame_bgr.shape[:2]
-        c = min(self.cfg.crop, h, w)
         with self.timer.stage("proposals"):
-            centres = colour_anomaly_proposals(frame_bgr, self.cfg)
-        boxes = []
-        for x, y, _ in centres:
-            x1 = int(np.clip(x - c // 2, 0, w - c))
-            y1 = int(np.clip(y - c // 2, 0, h - c))
-            boxes.append((x1, y1, x1 + c, y1 + c))
+            boxes = proposal_boxes((h, w), colour_anomaly_proposals(frame_bgr, self.cfg), self.cfg.crop)
+        zoom = self.cfg.zoom
         crops = [frame_bgr[y1:y2, x1:x2] for x1, y1, x2, y2 in boxes]
+        if zoom != 1.0 and crops:
+            side = round(crops[0].shape[0] * zoom)
+            zoom = side / crops[0].shape[0]  # the exact factor after rounding to whole pixels
+            crops = [
+                np.asarray(cv2.resize(cr, (side, side), interpolation=cv2.INTER_LINEAR), dtype=np.uint8)
+                for cr in crops
+            ]
         many = getattr(self.inner, "detect_many", None)
         per_crop = many(crops) if many is not None else [self.inner.detect(cr) for cr in crops]
         self.crops_per_frame = len(crops)
         dets: list[Detection] = []
         cut: list[bool] = []
-        for (x1, y1, _, _), crop_dets in zip(boxes, per_crop, strict=True):
+        for (x1, y1, x2, _), crop_dets in zip(boxes, per_crop, strict=True):
+            edge = (x2 - x1) * zoom - 2
             for d in crop_dets:
-                is_cut = d.x1 <= 2 or d.y1 <= 2 or d.x2 >= c - 2 or d.y2 >= c - 2
-                dets.append(
-                    Detection(d.x1 + x1, d.y1 + y1, d.x2 + x1, d.y2 + y1, d.score, d.label, self.name)
-                )
-                cut.append(is_cut)
-        if self.whole_frame:
+                cut.append(d.x1 <= 2 or d.y1 <= 2 or d.x2 >= edge or d.y2 >= edge)
+                dets.append(crop_to_frame(d, (x1, y1), zoom, self.name))
+        if self.cfg.whole_frame:
             for d in self.inner.detect(frame_bgr):
                 dets.append(Detection(d.x1, d.y1, d.x2, d.y2, d.score, d.label, self.name))
                 cut.append(False)

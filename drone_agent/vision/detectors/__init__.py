@@ -73,8 +73,10 @@ def create(name: str, **config: Any) -> Detector:
 
 def operating_point(name: str, **config: Any) -> dict[str, Any] | None:
     """The settings the model of detector ``name`` was validated at (``threshold``, ``scale``,
-    ``tiles``: None or [side, overlap] px), read from its manifest now (a retrained model brings its
-    own), or None when it names none. A backend declares it in ``OPERATING_POINT``."""
+    ``tiles``: None or [side, overlap] px; the aerial SSD also ``proposals``: None or its crop, zoom,
+    max_proposals and whole_frame, a mode ``create`` builds in), read from its manifest now (a
+    retrained model brings its own), or None when it names none. A backend declares it in
+    ``OPERATING_POINT``."""
     module, factory_name, cfg = _backend(name, config)
     read = getattr(module, "OPERATING_POINT", {}).get(factory_name)
     if read is None:

@@ -3,7 +3,9 @@
 A fully convolutional SSDLite run on the whole frame at native resolution (the frame scaled by the
 manifest's ``scale``, then padded to a multiple of 16), with anchors 6-52 px on strides 8 and 16
 generated for that grid. Decoding and NMS are the stock SSD's numpy code; only onnxruntime runs the
-network. The score threshold and the input scale default to the operating point in the manifest.
+network. The score threshold, the input scale and the proposal mode (colour-anomaly proposals
+verified on zoomed crops, :class:`~drone_agent.vision.tiling.ProposalDetector`) default to the
+operating point in the manifest.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from drone_agent.vision.detectors.nms import nms
 from drone_agent.vision.detectors.onnx_ssd import onnx_session
 from drone_agent.vision.detectors.ssd import decode_boxes, sigmoid
 from drone_agent.vision.detectors.ssd_common import check_ssd_settings
+from drone_agent.vision.tiling import ProposalConfig, ProposalDetector
 
 MANIFEST = "ssdlite_aerial.json"
 GRID_MULTIPLE = 16
@@ -88,6 +91,8 @@ class AerialConfig:
     """Another ONNX file with the same inputs and outputs (e.g. a freshly trained one)."""
     manifest_path: str | None = None
     warm_up: bool = True
+    proposals: bool | None = None
+    """Run in the manifest's proposal mode, if it names one; False: the network alone."""
 
     def __post_init__(self) -> None:
         check_ssd_settings("ssdlite-aerial", self.variant, self.threshold, self.nms_iou, self.threads)
@@ -102,13 +107,47 @@ def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, 
     return sh, sw, math.ceil(sh / m) * m, math.ceil(sw / m) * m
 
 
-def manifest_operating_point(manifest: dict[str, Any]) -> dict[str, Any]:
-    """A manifest's ``operating_point``: threshold, scale and tiles (None: the whole frame)."""
+PROPOSAL_KEYS = ("crop", "zoom", "max_proposals", "whole_frame")
+
+
+def proposal_config(spec: Any, source: str = "the manifest") -> ProposalConfig:
+    """``operating_point.proposals`` ({crop, zoom, max_proposals, whole_frame}) as a checked config."""
+    where = f"{source}: operating_point.proposals"
+    if not isinstance(spec, dict):
+        raise StartupError(f"{where} must be an object with {', '.join(PROPOSAL_KEYS)}, not {spec!r}")
+    unknown = sorted(set(spec) - set(PROPOSAL_KEYS))
+    if unknown:
+        raise StartupError(f"{where} has unknown keys {unknown}; allowed: {', '.join(PROPOSAL_KEYS)}")
+    try:
+        return ProposalConfig(
+            crop=int(spec.get("crop", 96)),
+            zoom=float(spec.get("zoom", 1.0)),
+            max_proposals=int(spec.get("max_proposals", 24)),
+            whole_frame=bool(spec.get("whole_frame", True)),
+        )
+    except (TypeError, ValueError, StartupError) as e:
+        raise StartupError(f"{where}: {e}") from e
+
+
+def manifest_operating_point(manifest: dict[str, Any], source: str = "the manifest") -> dict[str, Any]:
+    """A manifest's ``operating_point``: threshold, scale, tiles (None: the whole frame) and
+    proposals (None: no proposal stage; else crop, zoom, max_proposals, whole_frame)."""
     op = manifest.get("operating_point", {})
+    spec = op.get("proposals")
+    proposals = None
+    if spec is not None:
+        p = proposal_config(spec, source)
+        proposals = {
+            "crop": p.crop,
+            "zoom": p.zoom,
+            "max_proposals": p.max_proposals,
+            "whole_frame": p.whole_frame,
+        }
     return {
         "threshold": float(op.get("threshold", 0.5)),
         "scale": float(op.get("scale", 1.0)),
         "tiles": op.get("tiles"),
+        "proposals": proposals,
     }
 
 
@@ -118,7 +157,8 @@ def _manifest_path(cfg: AerialConfig) -> Path:
 
 def operating_point(cfg: AerialConfig) -> dict[str, Any]:
     """The operating point in the manifest ``cfg`` names, without loading the model."""
-    return manifest_operating_point(load_manifest(_manifest_path(cfg)))
+    path = _manifest_path(cfg)
+    return manifest_operating_point(load_manifest(path), str(path))
 
 
 class AerialSsdDetector(Detector):
@@ -135,7 +175,7 @@ class AerialSsdDetector(Detector):
         else:
             path, expected = manifest_path.parent / entry["file"], entry["sha256"]
         check_model_file(path, expected)
-        self.operating_point = manifest_operating_point(self.manifest)
+        self.operating_point = manifest_operating_point(self.manifest, str(manifest_path))
         """What the manifest says to run at (chosen on the validation set); settings override it."""
         self.threshold = float(
             cfg.threshold if cfg.threshold is not None else self.operating_point["threshold"]
@@ -237,8 +277,19 @@ def _clip(d: Detection, fw: int, fh: int) -> Detection:
     )
 
 
-def create_aerial(cfg: AerialConfig, name: str = "ssdlite-aerial") -> AerialSsdDetector:
-    return AerialSsdDetector(cfg, name)
+def create_aerial(cfg: AerialConfig, name: str = "ssdlite-aerial") -> Detector:
+    """The network, wrapped in the manifest's proposal stage when it names one (and ``cfg`` allows)."""
+    det = AerialSsdDetector(cfg, name)
+    spec = det.operating_point["proposals"]
+    if spec is None or cfg.proposals is False:
+        return det
+    return ProposalDetector(
+        det,
+        crop=spec["crop"],
+        max_proposals=spec["max_proposals"],
+        whole_frame=spec["whole_frame"],
+        zoom=spec["zoom"],
+    )
 
 
 CONFIG: dict[str, Any] = {"create_aerial": AerialConfig}

@@ -28,7 +28,7 @@ def test_shipped_files_match_the_manifest() -> None:
 
 
 def test_outputs_line_up_with_the_anchors() -> None:
-    det = create("ssdlite-aerial-int8", warm_up=False)
+    det = create("ssdlite-aerial-int8", warm_up=False, proposals=False)  # the network alone
     frame = np.zeros((720, 1280, 3), np.uint8)
     enc, logits = det.infer(det.preprocess(frame)[None])  # type: ignore[attr-defined]
     layers = anchor_layers(json.loads((MODELS / MANIFEST).read_text())["anchors"])

@@ -8,7 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drone_agent.vision.evaluate import ScoredBoxes, evaluate, load_dataset, match, voc_ap
+from drone_agent.vision.evaluate import (
+    ScoredBoxes,
+    centres_covered,
+    evaluate,
+    load_dataset,
+    match,
+    voc_ap,
+)
 
 
 def sb(boxes: list[list[float]], scores: list[float]) -> ScoredBoxes:
@@ -76,3 +83,11 @@ def test_loads_labels_json_and_coco(tmp_path: Path) -> None:
     (tmp_path / "coco.json").write_text(json.dumps(coco))
     ims = load_dataset(tmp_path / "coco.json")
     assert ims[0].persons.tolist() == [[1, 2, 11, 22]]
+
+
+def test_centres_covered_counts_a_person_whose_centre_lies_in_a_crop() -> None:
+    persons = np.array([[10, 10, 20, 30], [90, 90, 110, 130], [300, 0, 310, 20]], float)
+    crops = [(0, 0, 64, 64), (64, 64, 128, 128)]
+    assert centres_covered(persons, crops).tolist() == [True, True, False]
+    assert centres_covered(persons, []).tolist() == [False, False, False]
+    assert centres_covered(np.zeros((0, 4)), crops).shape == (0,)

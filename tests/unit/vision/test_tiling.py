@@ -9,12 +9,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from drone_agent.errors import StartupError
 from drone_agent.vision.detectors.base import Detection, Detector, Frame
 from drone_agent.vision.tiling import (
     ProposalConfig,
     ProposalDetector,
     TiledDetector,
     colour_anomaly_proposals,
+    crop_to_frame,
+    proposal_boxes,
     tile_grid,
     tile_starts,
 )
@@ -119,3 +122,64 @@ def test_proposal_detector_maps_crop_boxes_back_to_the_frame() -> None:
     assert len(dets) == 1
     d = dets[0]
     assert abs((d.x1 + d.x2) / 2 - 404) <= 8 and d.detector == "centre-rx96"
+
+
+def jacket_frame() -> Frame:
+    frame = np.full((360, 640, 3), 100, np.uint8)
+    frame[200:216, 400:408] = (0, 0, 230)
+    return frame
+
+
+def test_zoomed_crops_map_back_to_the_frame() -> None:
+    """The detector sees the 96 px crop enlarged to 192 px; its box comes back halved and shifted."""
+    seen: list[tuple[int, int]] = []
+
+    class Centre(Detector):
+        name = "centre"
+
+        def detect(self, frame_bgr: Frame) -> list[Detection]:
+            seen.append(frame_bgr.shape[:2])
+            return [Detection(80, 60, 112, 132, 0.8)] if frame_bgr.shape[:2] == (192, 192) else []
+
+    frame = jacket_frame()
+    det = ProposalDetector(Centre(), crop=96, max_proposals=1, whole_frame=False, zoom=2.0)
+    dets = det.detect(frame)
+    (x1, y1, _, _), *_ = proposal_boxes((360, 640), colour_anomaly_proposals(frame, det.cfg), 96)
+    assert seen == [(192, 192)]
+    assert len(dets) == 1 and det.name == "centre-rx96x2"
+    d = dets[0]
+    assert (d.x1, d.y1, d.x2, d.y2) == (x1 + 40, y1 + 30, x1 + 56, y1 + 66)
+    assert abs((d.x1 + d.x2) / 2 - 404) <= 8 and abs((d.y1 + d.y2) / 2 - 208) <= 8
+
+
+@given(
+    st.integers(16, 400),
+    st.integers(16, 800),
+    st.lists(st.tuples(st.integers(-50, 900), st.integers(-50, 500)), max_size=8),
+    st.integers(16, 300),
+)
+def test_proposal_crops_lie_inside_the_frame_and_share_one_size(
+    h: int, w: int, centres: list[tuple[int, int]], crop: int
+) -> None:
+    boxes = proposal_boxes((h, w), [(x, y, 1.0) for x, y in centres], crop)
+    c = min(crop, h, w)
+    assert len(boxes) == len(centres)
+    for (x1, y1, x2, y2), (x, y) in zip(boxes, centres, strict=True):
+        assert min(x1, y1) >= 0 and x2 <= w and y2 <= h
+        assert (x2 - x1, y2 - y1) == (c, c)
+        if c // 2 <= x <= w - c + c // 2 and c // 2 <= y <= h - c + c // 2:
+            assert (x1, y1) == (x - c // 2, y - c // 2)  # centred where the frame allows
+
+
+def test_crop_to_frame_undoes_zoom_then_offset() -> None:
+    d = crop_to_frame(Detection(20, 40, 60, 100, 0.7), (300, 200), 2.0, "x")
+    assert (d.x1, d.y1, d.x2, d.y2, d.score, d.detector) == (310, 220, 330, 250, 0.7, "x")
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("crop", 8), ("zoom", 0.5), ("zoom", 5.0), ("max_proposals", 0), ("anomaly_quantile", 1.0)],
+)
+def test_bad_proposal_settings_are_a_startup_error(field: str, value: float) -> None:
+    with pytest.raises(StartupError, match=field.replace("_", ".")):
+        ProposalConfig(**{field: value})  # type: ignore[arg-type]
