@@ -89,13 +89,18 @@ def evaluate_detector(
     import cv2
     import numpy as np
 
-    from drone_agent.vision.detectors import create
+    from drone_agent.vision.detectors import create, operating_point
     from drone_agent.vision.evaluate import ScoredBoxes, evaluate, load_dataset
     from drone_agent.vision.tiling import ProposalDetector, TiledDetector
 
     images = load_dataset(data)
     if limit:
         images = images[:limit]
+    if tiles is not None or proposals is not None:
+        # The mode asked for replaces a model's built-in proposal stage rather than wrapping it.
+        built_in = (operating_point(detector_name, **detector_config) or {}).get("proposals")
+        if built_in:
+            detector_config = {**detector_config, "proposals": False}
     det = create(detector_name, threshold=min_score, threads=threads, **detector_config)
     operating = getattr(det, "operating_point", None)
     if threshold is None:

@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from drone_agent.mission.planner import SearchArea
     from drone_agent.mission.run import MissionConfig, run_mission, score, world_for
     from drone_agent.sim.world import make_world
+    from drone_agent.vision.detectors import operating_point
 
     n, e = args.area
     cfg = MissionConfig(
@@ -61,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     out = score(world, result, cfg)
     out["detector"] = det.name
     s = choice.settings()
-    out["detector_settings"] = {"threshold": s.threshold, "tiles": s.tiles, "scale": s.scale}
+    built_in = (operating_point(choice.name) or {}).get("proposals")  # a mode the model brings
+    out["detector_settings"] = {
+        "threshold": s.threshold,
+        "tiles": s.tiles,
+        "scale": s.scale,
+        "proposals": built_in,
+    }
     print(json.dumps(out))
     return 0

@@ -48,6 +48,11 @@ on scikit-image photographs, people pasted without a halo; run with ``holdout_ev
 STOCK_ONNX = "ssdlite_mobilenet_v2_person.onnx"
 NAME = "ssdlite_aerial"
 
+# The mode the shipped model runs in, chosen on the validation set (models/README.md): colour-anomaly
+# proposals verified on 128 px crops at 1.5x, merged with the whole frame. A retrained model is
+# validated, and its threshold chosen, in the same mode.
+PROPOSAL_MODE = {"crop": 128, "zoom": 1.5, "max_proposals": 24, "whole_frame": True}
+
 
 @dataclass(frozen=True, slots=True)
 class TrainConfig:
@@ -369,7 +374,7 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
             if res.holdout
             else None,
         },
-        "operating_point": {"threshold": 0.5, "scale": 1.0, "tiles": None},
+        "operating_point": {"threshold": 0.5, "scale": 1.0, "tiles": None, "proposals": dict(PROPOSAL_MODE)},
     }
     if res.int8 is not None:
         m["int8"] = {

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drone_agent.commands.eval import evaluate_detector
+from drone_agent.training.train import PROPOSAL_MODE
 from drone_agent.vision.detectors import create
 from drone_agent.vision.detectors.aerial_ssd import MANIFEST, aerial_anchors, anchor_layers
 from drone_agent.vision.detectors.base import models_dir, sha256_file
@@ -25,6 +26,8 @@ def test_shipped_files_match_the_manifest() -> None:
         assert path.stat().st_size < 20e6
     op = m["operating_point"]
     assert 0 < op["threshold"] < 1 and op["tiles"] is None
+    # `models train` writes the mode the shipped model runs in, so a retrained one is validated in it.
+    assert op["proposals"] == PROPOSAL_MODE
 
 
 def test_outputs_line_up_with_the_anchors() -> None:
@@ -49,3 +52,6 @@ def test_finds_people_the_stock_model_misses() -> None:
     assert aerial["ap50"] >= stock["ap50"] + 0.03
     default = evaluate_detector(AERIAL_DEV, "ssdlite-aerial-int8", limit=1)
     assert default["threshold"] == default["operating_point"]["threshold"]
+    # A mode asked for replaces the built-in proposal stage instead of stacking on it.
+    asked = evaluate_detector(AERIAL_DEV, "ssdlite-aerial-int8", limit=1, proposals=96)
+    assert asked["detector"] == "ssdlite-aerial-int8-rx96", asked["detector"]
