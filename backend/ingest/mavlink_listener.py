@@ -133,20 +133,22 @@ class MavlinkListener:
                 next_heartbeat += HEARTBEAT_INTERVAL_S
             try:
                 received = self._datagram(0.1)
-                messages = self._parse(received[0]) if received is not None else []
+                if received is None:
+                    continue
+                messages = self._parse(received[0])
             except Exception:  # a hostile packet must never end ingest
                 self.counters.malformed += 1
                 log.debug("malformed MAVLink datagram dropped", exc_info=True)
                 continue
             for msg in messages:
-                self._handle(msg, received[1] if received is not None else None)
+                self._handle(msg, received[1])
 
-    def _handle(self, msg: Any, address: tuple[str, int] | None) -> None:
+    def _handle(self, msg: Any, address: tuple[str, int]) -> None:
         if msg.get_type() == "BAD_DATA":
             self.counters.malformed += 1
             return
         self.counters.received += 1
-        if address is not None and msg.get_srcSystem() != GCS_SYSTEM_ID:
+        if msg.get_srcSystem() != GCS_SYSTEM_ID:
             self._addresses[msg.get_srcSystem()] = address
         try:
             self.on_message(msg)

@@ -151,8 +151,8 @@ def store_batch(station: GroundStation, batch: list[Durable], snapshots: list[tu
         updated = service.apply_updates(session, updates)
         session.flush()
         # Snapshots of sightings stored before this batch; the others went in with their sighting.
-        late = [(i, jpeg) for i, jpeg in latest.items() if i not in ingested.new]
-        known = set(ingested.new) | set(service.attach_snapshots(session, late))
+        late = {i: jpeg for i, jpeg in latest.items() if i not in ingested.new}
+        known = ingested.new.keys() | service.attach_snapshots(session, late)
         attached = [i for i, _ in snapshots if i in known]
         for sighting_id in latest.keys() - known:
             log.warning("snapshot for unknown sighting %s dropped", sighting_id)

@@ -190,14 +190,13 @@ def apply_updates(session: Session, updates: Sequence[protocol.SightingUpdate]) 
     return list(dict.fromkeys(changed))
 
 
-def attach_snapshots(session: Session, snapshots: Sequence[tuple[str, bytes]]) -> list[str]:
-    """Stores each (sighting id, JPEG); returns the ids that got one. A snapshot of an unknown
+def attach_snapshots(session: Session, snapshots: Mapping[str, bytes]) -> set[str]:
+    """Stores each sighting's JPEG; returns the ids that got one. A snapshot of an unknown
     sighting (it came first, or was never sent) is left out. One statement for the lot."""
-    latest = dict(snapshots)  # a resent snapshot: the last copy
-    if not latest:
-        return []
-    known = set(session.scalars(select(Sighting.id).where(Sighting.id.in_(latest))))
-    rows = [{"b_id": i, "b_jpeg": jpeg} for i, jpeg in latest.items() if i in known]
+    if not snapshots:
+        return set()
+    known = set(session.scalars(select(Sighting.id).where(Sighting.id.in_(snapshots))))
+    rows = [{"b_id": i, "b_jpeg": jpeg} for i, jpeg in snapshots.items() if i in known]
     if rows:
         table = Sighting.__table__
         session.execute(
@@ -206,7 +205,7 @@ def attach_snapshots(session: Session, snapshots: Sequence[tuple[str, bytes]]) -
             .values(snapshot=bindparam("b_jpeg"), has_snapshot=True, updated_at=utcnow()),
             rows,
         )
-    return [i for i, _ in snapshots if i in known]
+    return known
 
 
 def to_out(row: Sighting) -> SightingOut:

@@ -107,7 +107,8 @@ def padded_input_hw(frame_hw: tuple[int, int], scale: float) -> tuple[int, int, 
     return sh, sw, math.ceil(sh / m) * m, math.ceil(sw / m) * m
 
 
-PROPOSAL_KEYS = ("crop", "zoom", "max_proposals", "whole_frame")
+# The keys of ``operating_point.proposals`` and their types (absent ones: ProposalConfig's defaults).
+PROPOSAL_KEYS: dict[str, type] = {"crop": int, "zoom": float, "max_proposals": int, "whole_frame": bool}
 
 
 def proposal_config(spec: Any, source: str = "the manifest") -> ProposalConfig:
@@ -119,12 +120,7 @@ def proposal_config(spec: Any, source: str = "the manifest") -> ProposalConfig:
     if unknown:
         raise StartupError(f"{where} has unknown keys {unknown}; allowed: {', '.join(PROPOSAL_KEYS)}")
     try:
-        return ProposalConfig(
-            crop=int(spec.get("crop", 96)),
-            zoom=float(spec.get("zoom", 1.0)),
-            max_proposals=int(spec.get("max_proposals", 24)),
-            whole_frame=bool(spec.get("whole_frame", True)),
-        )
+        return ProposalConfig(**{k: PROPOSAL_KEYS[k](v) for k, v in spec.items()})
     except (TypeError, ValueError, StartupError) as e:
         raise StartupError(f"{where}: {e}") from e
 
@@ -137,12 +133,7 @@ def manifest_operating_point(manifest: dict[str, Any], source: str = "the manife
     proposals = None
     if spec is not None:
         p = proposal_config(spec, source)
-        proposals = {
-            "crop": p.crop,
-            "zoom": p.zoom,
-            "max_proposals": p.max_proposals,
-            "whole_frame": p.whole_frame,
-        }
+        proposals = {k: getattr(p, k) for k in PROPOSAL_KEYS}
     return {
         "threshold": float(op.get("threshold", 0.5)),
         "scale": float(op.get("scale", 1.0)),
