@@ -55,6 +55,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
     t.add_argument("--no-context", action="store_true", help="the two-head network without the top-down step")
     t.add_argument(
+        "--stride4-head",
+        action="store_true",
+        help="a third head at stride 4 for people under 16 px (an FPN's P2 level; needs the context step)",
+    )
+    t.add_argument(
         "--init-from",
         type=Path,
         default=None,

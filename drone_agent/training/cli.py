@@ -48,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     dev = _labelled(args.val or data_root() / "aerial_dev", "validation set")
     if args.recipe not in RECIPES:
         raise StartupError(f"--recipe {args.recipe!r}: not one of {', '.join(RECIPES)}")
+    if args.stride4_head and args.no_context:
+        raise StartupError("--stride4-head reads the context step's features: drop --no-context")
     if args.init_from is not None and not args.init_from.is_file():
         raise StartupError(f"--init-from {args.init_from}: no such file")
     tuning = {
@@ -81,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         threads=args.threads,
         context=not args.no_context,
+        fine=args.stride4_head,
         limit_images=args.limit_images,
         calibration_crops=0 if args.no_int8 else 96,
         augment=RECIPES[args.recipe],

@@ -1,4 +1,4 @@
-"""The aerial SSDLite in PyTorch: MobileNetV2 up to stride 16, heads on stride 8 and 16.
+"""The aerial SSDLite in PyTorch: MobileNetV2 up to stride 16, heads on stride 8 and 16 (and 4).
 
 The backbone and the stride-16 head start from the shipped stock SSD (its ONNX weights, batch norm
 already folded into the convolutions by the conversion), so fine-tuning begins from COCO/VOC features.
@@ -106,9 +106,14 @@ class AerialSsd(nn.Module):
     fills one stride-8 cell; whether it stands on a road or is a pole's shadow is decided by what
     lies around it, which the stride-16 features have seen. The lateral convolution starts at zero,
     so training starts from the two-head model. It costs about 66 M multiply-adds at 1280x720.
+
+    With ``fine`` (and ``context``), a third head reads stride 4 (block 3's expansion, 144
+    channels) plus the stride-8 features it is fed, 1x1 to 144 and upsampled 2x: the P2 level of an
+    FPN, where a person 8-16 px tall covers two to four cells instead of one. Its lateral starts at
+    zero and its classifier at "background", so a two-head model's weights are a valid start.
     """
 
-    def __init__(self, context: bool = False) -> None:
+    def __init__(self, context: bool = False, fine: bool = False) -> None:
         super().__init__()
         self.stem = TfConv(3, 32, 2)
         blocks: list[Bottleneck] = []
@@ -122,25 +127,30 @@ class AerialSsd(nn.Module):
         self.head8 = SsdliteHead(192, ANCHORS_PER_CELL)
         self.head16 = SsdliteHead(576, ANCHORS_PER_CELL)
         self.lateral: nn.Conv2d | None = nn.Conv2d(96, 192, 1) if context else None
-        if self.lateral is not None:
-            nn.init.zeros_(self.lateral.weight)
-            assert self.lateral.bias is not None
-            nn.init.zeros_(self.lateral.bias)
-        # The new head starts out saying "background" everywhere (prior 1 %), so the first steps
-        # are not swamped by its random false alarms.
-        nn.init.normal_(self.head8.cls_pw.weight, std=0.01)
-        nn.init.normal_(self.head8.box_pw.weight, std=0.01)
-        assert self.head8.cls_pw.bias is not None and self.head8.box_pw.bias is not None
-        nn.init.constant_(self.head8.cls_pw.bias, 0.0)
-        self.head8.cls_pw.bias.data[1::2] = float(np.log(0.01 / 0.99))
-        nn.init.zeros_(self.head8.box_pw.bias)
+        if fine and not context:
+            raise ValueError("the stride-4 head needs the context step (it reads the stride-8 sum)")
+        self.head4: SsdliteHead | None = SsdliteHead(144, ANCHORS_PER_CELL) if fine else None
+        self.lateral4: nn.Conv2d | None = nn.Conv2d(192, 144, 1) if fine else None
+        for lateral in (self.lateral, self.lateral4):
+            if lateral is not None:
+                nn.init.zeros_(lateral.weight)
+                assert lateral.bias is not None
+                nn.init.zeros_(lateral.bias)
+        # New heads start out saying "background" everywhere (prior 1 %), so the first steps are
+        # not swamped by their random false alarms.
+        for head in (self.head8, self.head4):
+            if head is not None:
+                _init_new_head(head)
 
     def forward(self, image_nhwc: Tensor) -> tuple[Tensor, Tensor]:
         x = image_nhwc.permute(0, 3, 1, 2) * (2.0 / 255.0) - 1.0
         x = nnf.relu6(self.stem(x))
         feats: list[Tensor] = []
+        f4: Tensor | None = None
         for i, block in enumerate(self.bottlenecks):
             e = block.expanded(x)
+            if i == 3 and self.head4 is not None:
+                f4 = e  # stride 4, before block 3's stride-2 depthwise
             if i == 6:
                 feats.append(e)  # stride 8, before block 6's stride-2 depthwise
             if i == 13:
@@ -153,12 +163,31 @@ class AerialSsd(nn.Module):
             f8 = f8 + nnf.interpolate(self.lateral(x), scale_factor=2.0, mode="nearest")
         b8, c8 = self.head8(f8)
         b16, c16 = self.head16(feats[1])
-        return torch.cat([b8, b16], dim=1), torch.cat([c8, c16], dim=1)
+        boxes, logits = [b8, b16], [c8, c16]
+        if self.head4 is not None and self.lateral4 is not None and f4 is not None:
+            b4, c4 = self.head4(f4 + nnf.interpolate(self.lateral4(f8), scale_factor=2.0, mode="nearest"))
+            boxes.insert(0, b4)
+            logits.insert(0, c4)
+        return torch.cat(boxes, dim=1), torch.cat(logits, dim=1)
 
     def frozen_prefix(self) -> list[nn.Module]:
         """The stem and the blocks at strides 2-4 plus the first at stride 8: generic edges and
-        blobs, and the costliest layers to back-propagate on a CPU."""
-        return [self.stem, *self.blocks[:4]]
+        blobs, and the costliest layers to back-propagate on a CPU. With the stride-4 head, the
+        blocks that make its features (2 and 3) learn too."""
+        return [self.stem, *self.blocks[: 2 if self.head4 is not None else 4]]
+
+    def new_modules(self) -> tuple[str, ...]:
+        """Prefixes of the parameters a two-head model's file does not hold."""
+        return ("head4.", "lateral4.") if self.head4 is not None else ()
+
+
+def _init_new_head(head: SsdliteHead) -> None:
+    nn.init.normal_(head.cls_pw.weight, std=0.01)
+    nn.init.normal_(head.box_pw.weight, std=0.01)
+    assert head.cls_pw.bias is not None and head.box_pw.bias is not None
+    nn.init.constant_(head.cls_pw.bias, 0.0)
+    head.cls_pw.bias.data[1::2] = float(np.log(0.01 / 0.99))
+    nn.init.zeros_(head.box_pw.bias)
 
 
 def _onnx_weights(path: Path) -> dict[str, np.ndarray]:
@@ -243,6 +272,9 @@ def load_onnx_weights(model: AerialSsd, onnx_path: Path) -> int:
     inits = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
     state = model.state_dict()
     want = graph_keys(model)
+    if model.new_modules() and not any(k.startswith(model.new_modules()) for k in inits):
+        # A two-head model continued with the stride-4 head: that head starts fresh.
+        want = {k for k in want if not k.startswith(model.new_modules())}
     missing, extra = sorted(want - set(inits)), sorted(set(inits) - want)
     if missing or extra:
 

@@ -43,6 +43,15 @@ AERIAL_ANCHORS: tuple[AnchorLayer, ...] = (
 )
 """Anchor (height, width) px: people stand about twice as tall as wide in oblique drone views; the
 square ones catch people seen from straight above or lying down."""
+FINE_ANCHORS = AnchorLayer(4, ((8.0, 4.0), (10.0, 10.0), (14.0, 7.0)))
+"""The stride-4 head's (``AerialSsd(fine=True)``): people 6-16 px tall, the ones the stride-8 head
+sees as one cell."""
+
+
+def anchor_layers_for(fine: bool) -> tuple[AnchorLayer, ...]:
+    """The anchors of the network's outputs, in their order."""
+    return (FINE_ANCHORS, *AERIAL_ANCHORS) if fine else AERIAL_ANCHORS
+
 
 STOCK_ONNX = "ssdlite_mobilenet_v2_person.onnx"
 NAME = "ssdlite_aerial"
@@ -78,6 +87,8 @@ class TrainConfig:
     threads: int = 2
     context: bool = True
     """The stride-8 head also sees the stride-16 features (``AerialSsd``)."""
+    fine: bool = False
+    """A third head at stride 4 (``AerialSsd(fine=True)``)."""
     limit_images: int = 0
     """Only this many training images (0: all); for smoke tests."""
     tp_patches: int = 600
@@ -100,6 +111,7 @@ class TrainConfig:
             "warmup",
             "seed",
             "context",
+            "fine",
             "limit_images",
             "tp_patches",
         )
@@ -144,11 +156,11 @@ def lr_at(step: int, cfg: TrainConfig) -> float:
 
 
 def build_model(
-    stock_model: Path, seed: int, context: bool = False, init_from: Path | None = None
+    stock_model: Path, seed: int, context: bool = False, init_from: Path | None = None, fine: bool = False
 ) -> AerialSsd:
     """The network from the stock SSD's weights, then, if given, every weight ``init_from`` holds."""
     torch.manual_seed(seed)
-    model = AerialSsd(context=context)
+    model = AerialSsd(context=context, fine=fine)
     load_stock_weights(model, stock_model)
     if init_from is not None:
         n = load_onnx_weights(model, init_from)
@@ -210,8 +222,21 @@ class RunState:
 
 def validator(cfg: TrainConfig) -> FrameValidator | None:
     sets = tuple(load_frames(folder.name, load_dataset(folder)) for folder in cfg.validation)
+    if not sets:
+        return None
     manifest = cfg.stock_model.parent / MANIFEST
-    return FrameValidator(sets, manifest, threads=cfg.threads) if sets else None
+    if cfg.fine:
+        # The shipped manifest with this network's anchors, beside the checkpoints.
+        m = json.loads(manifest.read_text())
+        m["anchors"]["layers"] = anchors_json(anchor_layers_for(True))
+        manifest = (cfg.run_dir or cfg.out_dir) / "validate.json"
+        manifest.parent.mkdir(parents=True, exist_ok=True)
+        write_manifest(manifest, m)
+    return FrameValidator(sets, manifest, threads=cfg.threads)
+
+
+def anchors_json(layers: tuple[AnchorLayer, ...]) -> list[dict[str, Any]]:
+    return [{"stride": a.stride, "sizes_hw": [list(s) for s in a.sizes_hw]} for a in layers]
 
 
 def train_model(
@@ -240,7 +265,7 @@ def train_model(
         len(ts.patches),
     )
     val = validator(cfg)
-    model = build_model(cfg.stock_model, cfg.seed, cfg.context, cfg.init_from)
+    model = build_model(cfg.stock_model, cfg.seed, cfg.context, cfg.init_from, cfg.fine)
     for m in model.frozen_prefix():
         for p in m.parameters():
             p.requires_grad_(False)
@@ -254,7 +279,7 @@ def train_model(
             raise StartupError(f"nothing to resume: no {CHECKPOINT} in {cfg.run_dir}")
         state.load(ck_path, cfg.recipe())
         log.info("resumed at step %d of %d", state.step, cfg.steps)
-    grid = AnchorGrid.build(AERIAL_ANCHORS, cfg.augment.crop)
+    grid = AnchorGrid.build(anchor_layers_for(cfg.fine), cfg.augment.crop)
     best_weights: dict[str, torch.Tensor] | None = None
     model.train()
     t0 = time.perf_counter() - state.seconds
@@ -404,9 +429,7 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
         "anchors": {
             "generator": "grid: per layer, anchors centred on each cell of stride px, (height, width) px; "
             "layer by layer, row-major, anchor fastest",
-            "layers": [
-                {"stride": a.stride, "sizes_hw": [list(s) for s in a.sizes_hw]} for a in AERIAL_ANCHORS
-            ],
+            "layers": anchors_json(anchor_layers_for(cfg.fine)),
         },
         "training": {
             "command": "searchlight models train",
@@ -414,6 +437,7 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
             if cfg.init_from is not None
             else None,
             "context": cfg.context,
+            "fine": cfg.fine,
             "steps": cfg.steps,
             "batch": cfg.batch,
             "crop": cfg.augment.crop,

@@ -25,6 +25,7 @@ from drone_agent.training.train import (
     CHECKPOINT,
     FP32_LAYERS,
     TrainConfig,
+    anchor_layers_for,
     build_model,
     export_onnx,
     samples_to_batch,
@@ -104,21 +105,41 @@ def test_a_few_steps_on_a_few_crops_lower_the_loss() -> None:
     assert losses[-1] < 0.7 * losses[0], losses
 
 
-@pytest.mark.parametrize("context", [False, True])
-def test_export_matches_the_pytorch_model(tmp_path: Path, context: bool) -> None:
-    model = build_model(STOCK, seed=0, context=context)
-    if model.lateral is not None:
-        # Trained weights, not the zero start, so the top-down path is exercised.
-        torch.nn.init.normal_(model.lateral.weight, std=0.05)
+@pytest.mark.parametrize(("context", "fine"), [(False, False), (True, False), (True, True)])
+def test_export_matches_the_pytorch_model(tmp_path: Path, context: bool, fine: bool) -> None:
+    model = build_model(STOCK, seed=0, context=context, fine=fine)
+    for lateral in (model.lateral, model.lateral4):
+        if lateral is not None:
+            # Trained weights, not the zero start, so the top-down paths are exercised.
+            torch.nn.init.normal_(lateral.weight, std=0.05)
     path = export_onnx(model, tmp_path / "m.onnx")
     x = np.random.default_rng(2).uniform(0, 255, (1, 80, 144, 3)).astype(np.float32)
     with torch.no_grad():
         tb, tc = model(torch.from_numpy(x))
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     enc, logits = sess.run(["box_encodings", "class_logits"], {"image": x})
-    assert enc.shape == (1, (10 * 18 + 5 * 9) * 3, 4)
+    cells = (10 * 18 + 5 * 9) + (20 * 36 if fine else 0)
+    assert enc.shape == (1, cells * 3, 4)
+    assert len(AnchorGrid.build(anchor_layers_for(fine), 96).boxes) == (24 * 24 * fine + 12 * 12 + 6 * 6) * 3
     np.testing.assert_allclose(enc, tb.numpy(), atol=1e-3)
     np.testing.assert_allclose(logits, tc.numpy(), atol=1e-3)
+
+
+def test_the_stride4_head_starts_from_a_two_head_model_unchanged() -> None:
+    """Continued with a third head (--stride4-head), a shipped two-head model still gives its own
+    outputs for its own anchors, and the new head starts out saying "background"."""
+    shipped = models_dir() / "ssdlite_aerial.onnx"
+    two = build_model(STOCK, seed=0, context=True, init_from=shipped).eval()
+    three = build_model(STOCK, seed=0, context=True, init_from=shipped, fine=True).eval()
+    x = torch.from_numpy(np.random.default_rng(4).uniform(0, 255, (1, 64, 96, 3)).astype(np.float32))
+    with torch.no_grad():
+        (b2, c2), (b3, c3) = two(x), three(x)
+    fine = 16 * 24 * 3
+    assert b3.shape[1] == fine + b2.shape[1]
+    assert torch.equal(b3[:, fine:], b2) and torch.equal(c3[:, fine:], c2)
+    assert float(torch.sigmoid(c3[:, :fine, 1]).max()) < 0.05
+    frozen = {id(p) for m in three.frozen_prefix() for p in m.parameters()}
+    assert not any(id(p) in frozen for p in three.blocks[3].parameters()), "stride-4 features must learn"
 
 
 def test_train_exports_a_loadable_onnx_and_int8(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
