@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import ctypes
+import logging
 import signal
 import subprocess
 import sys
 from collections.abc import Sequence
+from typing import Any
+
+log = logging.getLogger(__name__)
 
 _PR_SET_PDEATHSIG = 1
 
@@ -35,3 +39,12 @@ def stop_child(child: subprocess.Popen[bytes], timeout_s: float = 5.0) -> int:
             child.kill()
             child.wait(timeout_s)
     return child.returncode
+
+
+def join_or_terminate(proc: Any, timeout_s: float, what: str) -> None:
+    """Wait for a ``multiprocessing`` process that was asked to stop; terminate it if it will not."""
+    proc.join(timeout_s)
+    if proc.is_alive():
+        log.warning("%s did not stop in %.1f s; terminating it", what, timeout_s)
+        proc.terminate()
+        proc.join(timeout_s)

@@ -13,6 +13,7 @@ import math
 import os
 import select
 import struct
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -23,9 +24,19 @@ from searchlight.errors import StartupError
 from searchlight.param_wire import CAPABILITY_PARAM_ENCODE_C_CAST, ParamEncoding, encode_param
 from searchlight.signing import SignatureCheck, signature_of, timestamp_now
 
-# Speak MAVLink 2 before pymavlink picks its dialect.
+# Speak MAVLink 2 before pymavlink picks its dialect. mavutil also imports the MAVLink 1 "all"
+# dialect, for bundlers, and carries on without it: 10 MB of the agent's memory that it never uses
+# (a None in sys.modules makes that import fail).
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil
+_V1_ALL = "pymavlink.dialects.v10.all"
+_blocked = _V1_ALL not in sys.modules
+if _blocked:
+    sys.modules[_V1_ALL] = None  # type: ignore[assignment]
+try:
+    from pymavlink import mavutil
+finally:
+    if _blocked:
+        del sys.modules[_V1_ALL]
 
 mavlink2 = mavutil.mavlink
 

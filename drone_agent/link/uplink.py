@@ -41,17 +41,10 @@ import numpy.typing as npt
 from websockets.exceptions import ConnectionClosed
 from websockets.frames import CloseCode
 
+from drone_agent.jpeg import decode_jpeg, encode_jpeg
 from drone_agent.link.pacing import DeliveryEstimator, LevelHold, PacingConfig, SizeModel, decide
 from drone_agent.link.spool import Spool
-from drone_agent.link.video_codec import (
-    Codec,
-    Encoded,
-    JpegLadder,
-    decode_jpeg,
-    make_encoder,
-    resize,
-)
-from drone_agent.vision.annotate import encode_jpeg
+from drone_agent.link.video_codec import Codec, Encoded, JpegLadder, make_encoder, resize
 from searchlight.protocol import (
     Ack,
     Coverage,

@@ -22,7 +22,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from drone_agent.vision.annotate import encode_jpeg
+from drone_agent.jpeg import area_resize, encode_jpeg
 
 Image = npt.NDArray[np.uint8]
 Codec = Literal["jpeg", "h264"]
@@ -51,24 +51,12 @@ class VideoEncoder(Protocol):
 
 
 def resize(image: Image, scale: float, even: bool = False) -> Image:
-    import cv2
-
+    """``image`` shrunk by ``scale`` (at least 2x2; ``even``: both sides even, as H.264 needs)."""
     h, w = image.shape[:2]
     size = (max(2, int(w * scale)), max(2, int(h * scale)))
     if even:
         size = (size[0] // 2 * 2, size[1] // 2 * 2)
-    if size == (w, h):
-        return image
-    return np.asarray(cv2.resize(image, size, interpolation=cv2.INTER_AREA), np.uint8)
-
-
-def decode_jpeg(jpeg: bytes) -> Image:
-    import cv2
-
-    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise ValueError("JPEG decoding failed")
-    return np.asarray(image, np.uint8)
+    return area_resize(image, (min(size[0], w), min(size[1], h)))
 
 
 # (scale, Δ quality from the best): the JPEG pictures, best first.

@@ -2,7 +2,8 @@
 
 The agent's process writes the vehicle's true camera pose into :class:`TruthShare` (shared memory)
 on the flight loop's thread; :class:`SimCameraRenderer`, a
-:data:`~drone_agent.vision.capture.Renderer` built in the vision process, reads it for each frame.
+:data:`~drone_agent.vision.capture.Renderer` run in the simulated camera's own process
+(:mod:`drone_agent.sim.camera_process`), reads it for each frame.
 A camera sees the world as it is; nothing that locates a person reads this pose.
 """
 
@@ -12,9 +13,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from drone_agent.sim.camera_process import ProcessRenderSource
 from drone_agent.sim.truth_share import TruthShare
 from drone_agent.sim.world import SPRITES, PlacedPerson, WorldConfig
-from drone_agent.vision.capture import RenderSource
 from drone_agent.vision.detectors.base import Frame
 from searchlight.geo.camera import Camera
 
@@ -64,6 +65,11 @@ def placed_people(placed: Sequence[tuple[float, float]], sprite: str | None) -> 
 
 def sim_camera_source(
     truth: TruthShare, world: WorldConfig, people: list[PlacedPerson], camera: Camera, fps: float, seed: int
-) -> RenderSource:
-    """The simulated camera as a live source at ``fps``."""
-    return RenderSource(SimCameraRenderer(truth.name, world, people, camera, seed=seed), fps=fps)
+) -> ProcessRenderSource:
+    """The simulated camera as a live source at ``fps``, rendering in a process of its own."""
+    return ProcessRenderSource(
+        SimCameraRenderer(truth.name, world, people, camera, seed=seed),
+        camera.intrinsics.width,
+        camera.intrinsics.height,
+        fps=fps,
+    )

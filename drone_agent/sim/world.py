@@ -9,6 +9,9 @@ blobs) and shadows (dark soft ellipses), about person-sized.
 
 Positions are north/east of the home point in metres. The people list is the ground truth: the
 renderer and the scoring use it; nothing that detects may.
+
+OpenCV is imported by the functions that draw: the agent's process reads a world's settings
+(:func:`world_for`) and never draws, and OpenCV would be 40 MB of its memory.
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ import functools
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -54,6 +56,8 @@ def load_sprite(name: str) -> Sprite:
     """The person picture ``name`` with its opacity: one of :data:`SPRITES` (a photograph cropped
     to the person, soft-edged), ``cutout:PATH`` (an RGBA cut-out, its own mask) or
     ``aerial:PATH#x1,y1,x2,y2`` (a person seen from above, an elliptical soft mask)."""
+    import cv2
+
     if name.startswith("cutout:"):
         path = name.removeprefix("cutout:")
         rgba = cv2.imread(path, cv2.IMREAD_UNCHANGED)
@@ -162,6 +166,8 @@ class World:
 
 def _tile_texture(src: U8Array, h: int, w: int, tile: int, rng: np.random.Generator) -> U8Array:
     """Fill h x w with randomly flipped and rotated copies of ``src`` resized to ``tile`` px."""
+    import cv2
+
     base = cv2.resize(src, (tile, tile), interpolation=cv2.INTER_AREA)
     out = np.empty((h, w), np.uint8)
     for y in range(0, h, tile):
@@ -177,6 +183,8 @@ _BAND_ROWS = 256
 
 
 def _ground(h: int, w: int, m_per_px: float, rng: np.random.Generator) -> U8Array:
+    import cv2
+
     # The photographs cover about 1.5 m of ground each (a blade of grass is a few centimetres).
     tile = max(16, round(1.5 / m_per_px))
     grass_src = sample_photo("grass", grey=True)
@@ -217,6 +225,8 @@ def _ground(h: int, w: int, m_per_px: float, rng: np.random.Generator) -> U8Arra
 
 
 def _paint(world: World, d: Distractor, rng: np.random.Generator) -> None:
+    import cv2
+
     col, row = world.ne_to_px(d.north_m, d.east_m)
     axes = (max(2, round(d.length_m / 2 / world.m_per_px)), max(2, round(d.width_m / 2 / world.m_per_px)))
     r = max(axes) + 4

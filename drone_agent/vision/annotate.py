@@ -1,12 +1,10 @@
-"""Draw the detections on a frame and encode it as JPEG for the ground station."""
+"""Draw the detections on a frame for the ground station (``drone_agent.jpeg`` encodes it)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import cv2
-import numpy as np
 
 from drone_agent.vision.detectors.base import Detection, Frame
 
@@ -27,16 +25,3 @@ def annotate(frame: Frame, detections: Sequence[Detection], caption: str = "") -
             frame, caption, (8, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1
         )
     return frame
-
-
-def encode_jpeg(frame: Frame, quality: int = 80, scale: float = 1.0) -> tuple[bytes, int, int]:
-    """``frame`` as JPEG, shrunk by ``scale`` first; with the encoded width and height in pixels."""
-    out: Any = frame
-    if scale != 1.0:
-        h, w = frame.shape[:2]
-        size = (max(1, int(w * scale)), max(1, int(h * scale)))
-        out = cv2.resize(frame, size, interpolation=cv2.INTER_AREA)
-    ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise ValueError("JPEG encoding failed")
-    return bytes(np.asarray(buf).tobytes()), int(out.shape[1]), int(out.shape[0])

@@ -42,6 +42,16 @@ class FrameSource(ABC):
     def close(self) -> None:  # noqa: B027
         """Release the device."""
 
+    # A source may own a producer that runs beside the vision process, as hardware would (the
+    # simulator's camera): the process that owns the pipeline starts it before the vision process
+    # and stops it after. The vision process only opens, reads and closes.
+
+    def start(self) -> None:  # noqa: B027
+        """Start the producer, in the pipeline owner's process."""
+
+    def stop(self) -> None:  # noqa: B027
+        """Stop the producer, in the pipeline owner's process."""
+
 
 class CameraError(StartupError):
     """The camera or recording could not be opened: the message names the device or file."""

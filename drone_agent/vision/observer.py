@@ -312,8 +312,7 @@ class FrameCache:
         self, frame_id: int, box: tuple[float, float, float, float], margin: float = 0.25
     ) -> bytes | None:
         """The box (grown by ``margin`` of its size each side) as a JPEG, or None if the frame is gone."""
-        from drone_agent.link.video_codec import decode_jpeg
-        from drone_agent.vision.annotate import encode_jpeg
+        from drone_agent.jpeg import decode_jpeg, encode_jpeg
 
         jpeg = self._frames.get(frame_id)
         if jpeg is None:

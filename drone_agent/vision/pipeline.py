@@ -29,6 +29,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from drone_agent.process_roles import name_process, nice_below_flight
+from drone_agent.procutil import join_or_terminate
 from drone_agent.vision.capture import FrameSource
 from drone_agent.vision.detectors.base import Detection, Detector, Frame
 from searchlight.errors import StartupError
@@ -362,7 +363,8 @@ def _vision_main(
 
     log_to_stderr(cfg.log_level)
 
-    from drone_agent.vision.annotate import annotate, encode_jpeg
+    from drone_agent.jpeg import encode_jpeg
+    from drone_agent.vision.annotate import annotate
     from drone_agent.vision.capture import CameraError
 
     # Decoding and encoding each stay on one core: OpenCV's own thread pool would otherwise spread
@@ -486,6 +488,7 @@ class VisionPipeline:
         self._control.cancel_join_thread()
 
     def start(self) -> None:
+        self.source.start()
         self._shm = shared_memory.SharedMemory(create=True, size=self.layout.total)
         np.ndarray((8,), np.int64, self._shm.buf, 0)[:] = 0
         self._result = SharedResult(self._shm, self.layout)
@@ -556,11 +559,7 @@ class VisionPipeline:
     def stop(self, timeout_s: float = 5.0) -> None:
         self._stop.set()
         if self._proc is not None:
-            self._proc.join(timeout_s)
-            if self._proc.is_alive():
-                log.warning("vision process did not stop in %.1f s; terminating it", timeout_s)
-                self._proc.terminate()
-                self._proc.join(timeout_s)
+            join_or_terminate(self._proc, timeout_s, "vision process")
             self._proc = None
         if self._shm is not None:
             if self._result is not None:
@@ -569,6 +568,7 @@ class VisionPipeline:
             self._shm.close()
             self._shm.unlink()
             self._shm = None
+        self.source.stop()
 
     def __enter__(self) -> VisionPipeline:
         self.start()

@@ -7,7 +7,12 @@ the uplink to that station and MAVLink to it) for ``--seconds``, and reports:
   whole run, from the flight process's own statistics (the agent's ``agent-stats.json``), and the worst of
   the once-a-second health it sent over MAVLink (``LOOP_HZ``/``LOOP_MAXMS``);
 - ``rss_mb``: each process's peak and steady resident memory (steady: the median of the second
-  half), and ``total_peak`` (the sum over the agent's processes sampled together);
+  half), and ``total_peak`` (the sum over the agent's processes sampled together). The simulated
+  camera renders in a process of its own (``sim_camera``), standing in for the Pi's camera: it is
+  reported, and counted in ``total_peak_with_simulator``, not in ``total_peak``;
+- ``pss_mb.total_peak``: the same processes' proportional set size: a page two of them share (the
+  Python runtime, numpy, OpenCV's libraries) counts half in each, so this is what they take of the
+  machine's memory together, where the RSS sum counts shared pages once per process;
 - ``cpu_pct``: each process's CPU over the run (100 = one core);
 - ``detector_fps``: detected frames per second over the run's last 20 s, as the camera stage
   measured them (the rate the search speed follows);
@@ -41,6 +46,9 @@ from searchlight.netutil import free_port
 log = logging.getLogger(__name__)
 
 SAMPLE_S = 0.5
+SIMULATOR = "sim_camera"
+"""The simulated camera's process: the simulator's, not the drone's (a Pi has a camera instead),
+so it is reported on its own and left out of ``total_peak``."""
 START_TIMEOUT_S = 90.0
 
 
@@ -166,6 +174,9 @@ class _Latency(threading.Thread):
                 self.stop.wait(1.0)
 
 
+ROLES = {"sl-flight": "flight", "sl-vision": "vision", "sl-simcam": SIMULATOR}
+
+
 def _tree(pid: int) -> dict[int, tuple[str, Any]]:
     """The agent's processes by pid, with their role: agent, flight, vision, or their name."""
     import psutil  # type: ignore[import-untyped]
@@ -175,7 +186,7 @@ def _tree(pid: int) -> dict[int, tuple[str, Any]]:
     for p in [root, *root.children(recursive=True)]:
         with contextlib.suppress(psutil.Error):
             name = p.name()  # the agent names its processes (drone_agent.process_roles)
-            role = "agent" if p.pid == pid else {"sl-flight": "flight", "sl-vision": "vision"}.get(name)
+            role = "agent" if p.pid == pid else ROLES.get(name)
             out[p.pid] = (role or name, p)
     return out
 
@@ -205,6 +216,8 @@ def measure(work: Path, seconds: float, load: int, detector: str | None) -> dict
         agent_cmd += ["--detector", detector]
     rss: dict[str, list[float]] = {}
     totals: list[float] = []
+    totals_sim: list[float] = []
+    pss_totals: list[float] = []
     cpu: dict[int, float] = {}
     with _process(gcs_cmd, work / "gcs.log") as gcs:
         _wait_http(f"{url}/api/drones", gcs)
@@ -222,14 +235,21 @@ def measure(work: Path, seconds: float, load: int, detector: str | None) -> dict
                     raise RuntimeError(f"the agent exited with {agent.returncode}: see {work / 'agent.log'}")
                 with contextlib.suppress(psutil.Error):
                     procs |= _tree(agent.pid)  # a process names itself once it runs: the last name wins
-                total = 0.0
-                for pid, (_, p) in procs.items():
+                total = sim = pss = 0.0
+                for pid, (r, p) in procs.items():
                     with contextlib.suppress(psutil.Error):
-                        mb = p.memory_info().rss / 2**20
+                        mem = p.memory_full_info()
+                        mb = mem.rss / 2**20
                         by_pid.setdefault(pid, []).append(mb)
-                        total += mb
+                        if r == SIMULATOR:
+                            sim += mb
+                        else:
+                            total += mb
+                            pss += getattr(mem, "pss", mem.rss) / 2**20
                         cpu[pid] = sum(p.cpu_times()[:2])
                 totals.append(total)
+                totals_sim.append(total + sim)
+                pss_totals.append(pss)
                 time.sleep(SAMPLE_S)
             now = time.time()
             role = {pid: r for pid, (r, _) in procs.items()}
@@ -263,8 +283,10 @@ def measure(work: Path, seconds: float, load: int, detector: str | None) -> dict
                 for role, v in sorted(rss.items())
             },
             "total_peak": round(max(totals, default=0.0), 1),
+            "total_peak_with_simulator": round(max(totals_sim, default=0.0), 1),
             "vision_steady": round(_steady(rss.get("vision", [0.0])), 1),
         },
+        "pss_mb": {"total_peak": round(max(pss_totals, default=0.0), 1)},
         "cpu_pct": cpu_pct,
         "detector_fps": None if stats["detector_fps"] is None else round(stats["detector_fps"], 2),
         "uplink_latency_ms": {

@@ -176,7 +176,8 @@ def bench_pipeline(frames: list[Any], n: int) -> dict[str, Any]:
     import cv2
     import numpy as np
 
-    from drone_agent.vision.annotate import annotate, encode_jpeg
+    from drone_agent.jpeg import encode_jpeg
+    from drone_agent.vision.annotate import annotate
     from drone_agent.vision.capture import VideoCaptureSource
     from drone_agent.vision.detectors import create
     from drone_agent.vision.pipeline import PipelineConfig, VisionPipeline
@@ -447,6 +448,12 @@ class ModuleCensus(FrameSource):
 
     def close(self) -> None:
         self.inner.close()
+
+    def start(self) -> None:
+        self.inner.start()
+
+    def stop(self) -> None:
+        self.inner.stop()
 
 
 def process_rss_mb(pid: int) -> tuple[float, float]:

@@ -27,12 +27,15 @@ from searchlight.errors import StartupError
 
 MANIFEST = "ssdlite_mobilenet_v2_person.json"
 
-RUN_PX = 1280 * 256
+RUN_PX = 1280 * 192
 """Network input pixels per runtime call. The runtime's working set grows with its input (one
 1280x720 call of the aerial SSD: about 290 MB of activations) and its arena keeps the largest it
-ever needed; calls of at most 256 rows of such a frame keep the arena near 90 MB. Batches are
-split to fit, a larger input runs as row strips (four for 1280x720: about 27 % more network
-compute on the whole frame, for their overlap)."""
+ever needed. Batches are split to fit, a larger input runs as row strips. For the aerial SSD's
+cascade on 1280x720 frames, the vision process's resident memory and time a frame, against
+calls of 256 rows (four strips), two runs on a busy 2-core machine: 192 rows (six strips) 25 MB
+less for 5-11 % more time, 160 rows 28 MB less for 11-27 % more, 128 rows 57 MB less for
+23-47 % more (each strip carries
+``STRIP_MARGIN_PX`` rows of its neighbours on either side, so small strips repeat much work)."""
 Rows = tuple[int, int]
 """Input rows [y0, y1)."""
 Candidates = tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]

@@ -82,6 +82,13 @@ def test_agent_mission_reports_a_located_sighting_and_the_searched_area(
         ]
     assert has_snapshot, "the sighting's snapshot never arrived"
     print(f"sighting {err:.2f} m from the person after {time.monotonic() - started:.0f} s")
+    # The agent's own process cut that snapshot out of a frame and sent frames, and it did so
+    # without OpenCV (drone_agent/jpeg.py); the simulated camera rendered in a process of its own.
+    maps = Path(f"/proc/{agent.popen.pid}/maps").read_text()
+    assert "cv2" not in maps and "opencv" not in maps, "OpenCV is loaded in the agent's process"
+    children = Path(f"/proc/{agent.popen.pid}/task/{agent.popen.pid}/children").read_text().split()
+    names = {Path(f"/proc/{c}/comm").read_text().strip() for c in children if Path(f"/proc/{c}").exists()}
+    assert {"sl-vision", "sl-simcam", "sl-flight"} <= names, names
 
     # The searched area: GeoJSON that parses, with polygons on the globe, and a share of the area.
     geo = httpx.get(f"{gcs.url}/api/coverage", params={"format": "geojson"}, timeout=10)

@@ -137,7 +137,7 @@ def test_paper_model_without_files_says_how_to_get_them(
 
 
 def test_aerial_strips_find_what_one_whole_frame_call_finds() -> None:
-    """Four row strips of a 1280x720 frame against one call on the whole of it: the same people
+    """Six row strips of a 1280x720 frame against one call on the whole of it: the same people
     (a box at a strip border may move by a few pixels), scores within 0.1."""
     from drone_agent.vision.detectors.aerial_ssd import AerialConfig, AerialSsdDetector
     from drone_agent.vision.detectors.nms import iou_matrix
@@ -149,7 +149,7 @@ def test_aerial_strips_find_what_one_whole_frame_call_finds() -> None:
     whole = AerialSsdDetector(AerialConfig(warm_up=False, threshold=0.3, threads=1))
     whole.run_px = 1280 * 720
     strips = AerialSsdDetector(AerialConfig(warm_up=False, threshold=0.3, threads=1))
-    assert len(strips.runs((720, 1280), 1)) == 4
+    assert len(strips.runs((720, 1280), 1)) == 6
     compared = 0
     for f in files:
         frame = np.asarray(cv2.resize(cv2.imread(str(f)), (1280, 720)), dtype=np.uint8)
