@@ -89,6 +89,15 @@ RECIPES: dict[str, AugmentConfig] = {
         paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
         patch_shares=(0.45, 0.4, 0.15),
     ),
+    # As land-negatives on 320 px crops: each holds 1.56 times the ground, so more of what lies
+    # around a person (and more empty ground) is seen per step.
+    "land-negatives-320": AugmentConfig(
+        crop=320,
+        shares=(0.1, 0.35, 0.4, 0.15),
+        paste_prob=0.5,
+        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
+        patch_shares=(0.45, 0.4, 0.15),
+    ),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 
