@@ -4,10 +4,10 @@ A fully convolutional SSDLite run on the whole frame at native resolution (the f
 manifest's ``scale``, then padded to a multiple of 16), with the anchors the manifest lists (the
 shipped model: 4-52 px on strides 4, 8 and 16) generated for that grid. Batching, strips,
 decoding and NMS are the stock SSD's (:class:`~drone_agent.vision.detectors.ssd_common.SsdBase`);
-only onnxruntime runs the network. A 1280x720 frame runs as a few row strips (each within ``RUN_PX``), which bounds the runtime's
-memory. The score threshold, the input scale and the proposal mode (colour-anomaly proposals
-verified on zoomed crops, :class:`~drone_agent.vision.tiling.ProposalDetector`) default to the
-operating point in the manifest.
+only onnxruntime runs the network. A 1280x720 frame runs as a few row strips (each within
+``RUN_PX``), which bounds the runtime's memory. The score threshold, the input scale and the
+proposal mode (colour-anomaly proposals verified on zoomed crops,
+:class:`~drone_agent.vision.tiling.ProposalDetector`) default to the operating point in the manifest.
 """
 
 from __future__ import annotations
