@@ -125,12 +125,15 @@ def test_export_matches_the_pytorch_model(tmp_path: Path, context: bool, fine: b
     np.testing.assert_allclose(logits, tc.numpy(), atol=1e-3)
 
 
-def test_the_stride4_head_starts_from_a_two_head_model_unchanged() -> None:
-    """Continued with a third head (--stride4-head), a shipped two-head model still gives its own
-    outputs for its own anchors, and the new head starts out saying "background"."""
-    shipped = models_dir() / "ssdlite_aerial.onnx"
-    two = build_model(STOCK, seed=0, context=True, init_from=shipped).eval()
-    three = build_model(STOCK, seed=0, context=True, init_from=shipped, fine=True).eval()
+def test_the_stride4_head_starts_from_a_two_head_model_unchanged(tmp_path: Path) -> None:
+    """Continued with a third head (--stride4-head), a two-head model (land5 was one) still gives
+    its own outputs for its own anchors, and the new head starts out saying "background"."""
+    trained = build_model(STOCK, seed=0, context=True)
+    assert trained.lateral is not None
+    torch.nn.init.normal_(trained.lateral.weight, std=0.05)  # as after training, not the zero start
+    two_head = export_onnx(trained, tmp_path / "two.onnx", example_hw=(64, 64))
+    two = build_model(STOCK, seed=0, context=True, init_from=two_head).eval()
+    three = build_model(STOCK, seed=0, context=True, init_from=two_head, fine=True).eval()
     x = torch.from_numpy(np.random.default_rng(4).uniform(0, 255, (1, 64, 96, 3)).astype(np.float32))
     with torch.no_grad():
         (b2, c2), (b3, c3) = two(x), three(x)
