@@ -7,7 +7,8 @@ is built) counted as the detector's memory and its rendering took the detector's
 the agent's processes, as ``sl-simcam``, and hands each frame over through shared memory:
 
 - the agent's process starts it (:meth:`ProcessRenderSource.start`, before the vision process)
-  and stops it; it exits by itself when the agent is gone;
+  and stops it; it exits by itself when the agent is gone, even while blocked on the frame event
+  that a killed vision process left locked (:func:`~drone_agent.procutil.watch_parent`);
 - the vision process reads the newest frame (:meth:`ProcessRenderSource.read`), waiting for the
   next one like a camera; a frame is copied out under a sequence number, so a frame being
   written is never read half old, half new.
@@ -29,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from drone_agent.process_roles import name_process, nice_below_flight
-from drone_agent.procutil import join_or_terminate
+from drone_agent.procutil import join_or_terminate, watch_parent
 from drone_agent.vision.capture import CameraError, FrameSource, Renderer
 from drone_agent.vision.detectors.base import Frame
 
@@ -70,13 +71,14 @@ def _camera_main(
     name_process("sl-simcam")
     nice_below_flight()
     log_to_stderr(log_level)
+    watch_parent(owner_pid, "simulated camera")
     shm = shared_memory.SharedMemory(name=shm_name)
     head, pixels = _header(shm), _pixels(shm, size)
     period = 1.0 / fps
     t_next = time.monotonic()
     i = 0
     try:
-        while not stop.is_set() and os.getppid() == owner_pid:
+        while not stop.is_set():
             frame = np.ascontiguousarray(renderer(i))
             n = frame.size
             if n > size:

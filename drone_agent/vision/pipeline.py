@@ -29,7 +29,7 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 
 from drone_agent.process_roles import name_process, nice_below_flight
-from drone_agent.procutil import join_or_terminate
+from drone_agent.procutil import join_or_terminate, watch_parent
 from drone_agent.vision.capture import FrameSource
 from drone_agent.vision.detectors.base import Detection, Detector, Frame
 from searchlight.errors import StartupError
@@ -315,22 +315,6 @@ def _map_large_buffers(threshold_bytes: int = 1 << 20) -> None:
         ctypes.CDLL(name or "libc.so.6").mallopt(-3, threshold_bytes)  # -3: M_MMAP_THRESHOLD
 
 
-def _exit_when_orphaned(parent_pid: int, shm_name: str) -> None:
-    """Leave at once when the agent is gone, even killed by SIGKILL.
-
-    Its own thread and ``os._exit``: an agent killed while holding the lock inside ``stop`` or
-    ``new_result`` (multiprocessing Events) leaves every thread that touches them blocked forever, so
-    an orderly shutdown could never finish. Polling, not PR_SET_PDEATHSIG, which fires when the
-    *thread* that started this process exits.
-    """
-    while os.getppid() == parent_pid:
-        time.sleep(0.5)
-    log.warning("vision: the agent is gone; exiting")
-    with contextlib.suppress(OSError):
-        shared_memory.SharedMemory(name=shm_name).unlink()  # nobody is left to remove the result area
-    os._exit(0)
-
-
 def _vision_main(
     source: FrameSource,
     cfg: PipelineConfig,
@@ -345,17 +329,15 @@ def _vision_main(
     """The vision process: three named stage threads, stopped by ``stop``, in reverse order.
     ``control`` brings new detector settings (a :class:`PipelineConfig`), taken between frames.
 
-    It never outlives the agent: see :func:`_exit_when_orphaned`. The agent's pid comes from the
-    agent: read here with ``os.getppid()`` it would already be init's if the agent died meanwhile.
+    It never outlives the agent (:func:`~drone_agent.procutil.watch_parent`). The agent's pid comes
+    from the agent: read here with ``os.getppid()`` it would already be init's if the agent died meanwhile.
     """
     # Ctrl-C reaches the whole process group: the agent stops this process in its own order.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     name_process("sl-vision")
     if cfg.nice:
         nice_below_flight(cfg.nice)
-    threading.Thread(
-        target=_exit_when_orphaned, args=(agent_pid, shm_name), name="vision-orphan-watch", daemon=True
-    ).start()
+    watch_parent(agent_pid, "vision", shm_name)
     _map_large_buffers()
     import cv2
 

@@ -53,7 +53,10 @@ def test_reading_a_camera_that_was_never_started_is_a_camera_error() -> None:
         ProcessRenderSource(Counter(), 64, 36).open()
 
 
-def test_the_camera_leaves_when_its_owner_is_killed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("lock_held", [False, True])
+def test_the_camera_leaves_when_its_owner_is_killed(tmp_path: Path, lock_held: bool) -> None:
+    """Also when a process that died held the frame event's lock (a vision process stopped, then
+    killed, in the middle of a wait): the camera's next signal then blocks for good."""
     pid_file = tmp_path / "camera.pid"
     owner = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(f"""
@@ -63,6 +66,8 @@ def test_the_camera_leaves_when_its_owner_is_killed(tmp_path: Path) -> None:
             from drone_agent.sim.camera_process import ProcessRenderSource
             s = ProcessRenderSource(Counter(), 64, 36, fps=20.0)
             s.start()
+            if {lock_held!r}:
+                s._new._cond.acquire()  # multiprocessing.Event's own lock, never released
             Path({str(pid_file)!r}).write_text(str(s.pid))
             time.sleep(600)
         """)],
