@@ -224,14 +224,13 @@ def validator(cfg: TrainConfig) -> FrameValidator | None:
     sets = tuple(load_frames(folder.name, load_dataset(folder)) for folder in cfg.validation)
     if not sets:
         return None
-    manifest = cfg.stock_model.parent / MANIFEST
-    if cfg.fine:
-        # The shipped manifest with this network's anchors, beside the checkpoints.
-        m = json.loads(manifest.read_text())
-        m["anchors"]["layers"] = anchors_json(anchor_layers_for(True))
-        manifest = (cfg.run_dir or cfg.out_dir) / "validate.json"
-        manifest.parent.mkdir(parents=True, exist_ok=True)
-        write_manifest(manifest, m)
+    # The shipped manifest with this network's anchors (the shipped model's may be another
+    # network's: two heads or three), beside the checkpoints.
+    m = json.loads((cfg.stock_model.parent / MANIFEST).read_text())
+    m["anchors"]["layers"] = anchors_json(anchor_layers_for(cfg.fine))
+    manifest = (cfg.run_dir or cfg.out_dir) / "validate.json"
+    manifest.parent.mkdir(parents=True, exist_ok=True)
+    write_manifest(manifest, m)
     return FrameValidator(sets, manifest, threads=cfg.threads)
 
 

@@ -279,6 +279,25 @@ def test_validation_keeps_the_best_checkpoint(tmp_path: Path) -> None:
         assert torch.equal(p, kept[name])
 
 
+@pytest.mark.parametrize("fine", [False, True])
+def test_validation_scores_with_the_trained_networks_anchors(tmp_path: Path, fine: bool) -> None:
+    """Whatever network the shipped manifest describes (two heads or three), the validator reads
+    the checkpoints with the anchors of the network being trained."""
+    from drone_agent.training.train import validator
+    from drone_agent.vision.detectors.aerial_ssd import aerial_anchors, anchor_layers
+
+    cfg = tiny_config(
+        tmp_path, run_dir=tmp_path / "run", validation=(labelled_folder(tmp_path / "v", 1),), fine=fine
+    )
+    val = validator(cfg)
+    assert val is not None
+    layers = anchor_layers(json.loads(val.manifest.read_text())["anchors"])
+    model = build_model(STOCK, seed=0, context=True, fine=fine).eval()
+    with torch.no_grad():
+        box, _ = model(torch.zeros((1, 64, 96, 3)))
+    assert len(aerial_anchors(layers, (64, 96))) == box.shape[1]
+
+
 def test_held_out_scene_groups_are_never_loaded(tmp_path: Path) -> None:
     names = [
         "mp_20_RD_P1_frame_000290.jpg",  # held out
