@@ -3,8 +3,9 @@
 On the drone the camera is hardware: its frames arrive in a driver's buffer and the vision
 process only reads them. The simulated camera used to render inside the vision process, so its
 world (the default mission's field at 2.5 cm a pixel: 75 MB resident, and 218 MB more while it
-is built) counted as the detector's memory and its rendering took the detector's CPU. Here it runs beside
-the agent's processes, as ``sl-simcam``, and hands each frame over through shared memory:
+is built) counted as the detector's memory and its rendering took the detector's CPU. Here it
+runs beside the agent's processes, as ``sl-simcam``, and hands each frame over through shared
+memory:
 
 - the agent's process starts it (:meth:`ProcessRenderSource.start`, before the vision process)
   and stops it; it exits by itself when the agent is gone, even while blocked on the frame event
