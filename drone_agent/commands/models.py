@@ -69,10 +69,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--recipe",
         default="land1",
-        help="crop recipe: land1 (the shipped run's) or small-land (more land, smaller people)",
+        help="crop recipe: land1, small-land, land-negatives (the shipped run's) or land-negatives-320; "
+        "see RECIPES in drone_agent/training/data.py",
     )
     t.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-3)")
     t.add_argument("--warmup", type=int, default=None, help="linear warm-up steps (default 50)")
+    t.add_argument(
+        "--ema",
+        type=float,
+        default=None,
+        metavar="DECAY",
+        help="validate and export the weights' moving average with this decay a step, e.g. 0.998 "
+        "(default: the last step's weights)",
+    )
     t.add_argument(
         "--validate-every", type=int, default=None, help="steps between checkpoint validations (default 100)"
     )

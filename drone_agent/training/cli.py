@@ -50,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
         raise StartupError(f"--recipe {args.recipe!r}: not one of {', '.join(RECIPES)}")
     if args.stride4_head and args.no_context:
         raise StartupError("--stride4-head reads the context step's features: drop --no-context")
+    if args.ema is not None and not (0.0 < args.ema < 1.0):
+        raise StartupError(f"--ema {args.ema}: a decay between 0 and 1 (0.998: about the last 500 steps)")
     if args.init_from is not None and not args.init_from.is_file():
         raise StartupError(f"--init-from {args.init_from}: no such file")
     tuning = {
@@ -81,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         steps=SHIPPED_STEPS if args.steps is None else args.steps,
         batch=args.batch or SHIPPED_BATCH,
         seed=args.seed,
+        ema=args.ema or 0.0,
         threads=args.threads,
         context=not args.no_context,
         fine=args.stride4_head,

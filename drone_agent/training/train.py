@@ -16,6 +16,8 @@ import logging
 import math
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,7 @@ from drone_agent.training.loss import AnchorGrid, match, ssd_loss
 from drone_agent.training.model import AerialSsd, load_onnx_weights, load_stock_weights
 from drone_agent.training.quantization import quantize
 from drone_agent.training.validate import PROPOSAL_MODE
+from drone_agent.training.weight_average import WeightAverage
 from drone_agent.vision.detectors.aerial_ssd import MANIFEST, AnchorLayer
 from drone_agent.vision.detectors.base import sha256_file
 from drone_agent.vision.evaluate import load_dataset
@@ -83,6 +86,9 @@ class TrainConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-4
     warmup: int = 50
+    ema: float = 0.0
+    """Validate and export the moving average of the weights, with this decay a step
+    (``WeightAverage``; 0: the weights as the last step left them)."""
     seed: int = 0
     threads: int = 2
     context: bool = True
@@ -109,6 +115,7 @@ class TrainConfig:
             "lr",
             "weight_decay",
             "warmup",
+            "ema",
             "seed",
             "context",
             "fine",
@@ -181,6 +188,16 @@ class RunState:
     validation: dict[int, dict[str, Any]] = field(default_factory=dict)
     best_step: int = 0
     best_score: float = -1.0
+    average: WeightAverage | None = None
+
+    @contextmanager
+    def exported_weights(self) -> Iterator[AerialSsd]:
+        """The model with the weights a run validates and exports: the average where it keeps one."""
+        if self.average is None:
+            yield self.model
+        else:
+            with self.average.applied(self.model):
+                yield self.model
 
     def save(self, path: Path, recipe: dict[str, Any]) -> None:
         """Atomically: a run killed while saving keeps its previous checkpoint."""
@@ -198,6 +215,7 @@ class RunState:
                 "validation": self.validation,
                 "best_step": self.best_step,
                 "best_score": self.best_score,
+                "average": self.average.state_dict() if self.average is not None else None,
             },
             tmp,
         )
@@ -218,6 +236,8 @@ class RunState:
         self.step, self.losses, self.seconds = ck["step"], ck["losses"], ck["seconds"]
         self.validation = {int(k): v for k, v in ck["validation"].items()}
         self.best_step, self.best_score = ck["best_step"], ck["best_score"]
+        if self.average is not None:
+            self.average.load_state_dict(ck["average"])
 
 
 def validator(cfg: TrainConfig) -> FrameValidator | None:
@@ -271,6 +291,8 @@ def train_model(
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     state = RunState(model, opt, np.random.default_rng(cfg.seed))
+    if cfg.ema:
+        state.average = WeightAverage(model, cfg.ema)
     ck_path = cfg.run_dir / CHECKPOINT if cfg.run_dir is not None else None
     best_path = cfg.run_dir / BEST if cfg.run_dir is not None else None
     if resume:
@@ -294,6 +316,8 @@ def train_model(
         parts.total.backward()  # type: ignore[no-untyped-call]  # torch leaves backward() unannotated
         torch.nn.utils.clip_grad_norm_(params, 10.0)
         opt.step()
+        if state.average is not None:
+            state.average.update(model)
         state.losses.append(float(parts.total.detach()))
         state.step = step + 1
         state.seconds = time.perf_counter() - t0
@@ -314,18 +338,18 @@ def train_model(
             and cfg.validate_every
             and (state.step % cfg.validate_every == 0 or state.step == cfg.steps)
         ):
-            model.eval()
             scratch = (cfg.run_dir or cfg.out_dir) / "validate.onnx"
-            scores = val.scores(export_onnx(model, scratch))
+            with state.exported_weights() as exported:
+                scores = val.scores(export_onnx(exported, scratch))
+                score = selection_score(scores)
+                state.validation[state.step] = {"score": score, "sets": scores}
+                # Ties go to the later step: it has seen more data.
+                if score >= state.best_score:
+                    state.best_score, state.best_step = score, state.step
+                    best_weights = {k: v.detach().clone() for k, v in exported.state_dict().items()}
+                    if best_path is not None:
+                        torch.save(best_weights, best_path)
             model.train()
-            score = selection_score(scores)
-            state.validation[state.step] = {"score": score, "sets": scores}
-            # Ties go to the later step: it has seen more data.
-            if score >= state.best_score:
-                state.best_score, state.best_step = score, state.step
-                best_weights = {k: v.detach().clone() for k, v in model.state_dict().items()}
-                if best_path is not None:
-                    torch.save(best_weights, best_path)
             log.info(
                 "step %d validation %s score %.4f (best %.4f at %d)",
                 state.step,
@@ -343,6 +367,8 @@ def train_model(
         model.load_state_dict(best_weights)
     else:
         state.best_step = state.step
+        if state.average is not None:
+            model.load_state_dict(state.average.shadow)
     model.eval()
     return model, state, ts
 
@@ -442,6 +468,7 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
             "crop": cfg.augment.crop,
             "crops_seen": res.crops,
             "lr": cfg.lr,
+            "ema": cfg.ema,
             "seed": cfg.seed,
             "threads": cfg.threads,
             "images": res.images,

@@ -182,10 +182,24 @@ def test_a_seeded_run_repeats_exactly(tmp_path: Path) -> None:
         assert torch.equal(pa, pb)
 
 
-def test_a_stopped_run_resumes_where_it_was(tmp_path: Path) -> None:
+def test_the_weights_average_is_exported_and_leaves_the_training_as_it_was(tmp_path: Path) -> None:
+    live, ls, _ = train_model(tiny_config(tmp_path, steps=4), synthetic_set())
+    averaged, avs, _ = train_model(tiny_config(tmp_path, steps=4, ema=0.5), synthetic_set())
+    assert ls.losses == avs.losses  # the optimiser saw the same weights
+    assert avs.average is not None and avs.average.updates == 4
+    for k, v in averaged.state_dict().items():
+        assert torch.equal(v, avs.average.shadow[k])
+    trained = [k for k, p in live.named_parameters() if p.requires_grad]
+    assert any(not torch.equal(live.state_dict()[k], averaged.state_dict()[k]) for k in trained)
+
+
+@pytest.mark.parametrize("ema", [0.0, 0.5])
+def test_a_stopped_run_resumes_where_it_was(tmp_path: Path, ema: float) -> None:
     """Four steps in one go, or two, a stop, and two more from the checkpoint: the same run."""
-    whole, ws, _ = train_model(tiny_config(tmp_path, steps=4, run_dir=tmp_path / "a"), synthetic_set())
-    stopped = tiny_config(tmp_path, steps=4, run_dir=tmp_path / "b", checkpoint_every=2)
+    whole, ws, _ = train_model(
+        tiny_config(tmp_path, steps=4, run_dir=tmp_path / "a", ema=ema), synthetic_set()
+    )
+    stopped = tiny_config(tmp_path, steps=4, run_dir=tmp_path / "b", checkpoint_every=2, ema=ema)
     import drone_agent.training.train as tr
 
     class StopError(Exception):
