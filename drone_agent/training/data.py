@@ -69,6 +69,11 @@ class AugmentConfig:
     colour: bool = True
     jpeg_prob: float = 0.3
     """Chance of re-encoding the crop as JPEG (quality 50-95), as the drone's stream is."""
+    hard_focus: float = 0.0
+    """Chance that a people-free land crop is centred on one of its frame's hard negatives
+    (``hard_negatives``: where the starting model saw a person that is not there), if it has any."""
+    hard_min_score: float = 0.3
+    """The starting model's score from which a spot counts as a hard negative."""
 
 
 RECIPES: dict[str, AugmentConfig] = {
@@ -98,6 +103,15 @@ RECIPES: dict[str, AugmentConfig] = {
         paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
         patch_shares=(0.45, 0.4, 0.15),
     ),
+    # As land-negatives, with half the people-free land crops centred where the starting model
+    # sees a person that is not there (``hard_negatives``; needs --init-from).
+    "land-hard": AugmentConfig(
+        shares=(0.1, 0.35, 0.4, 0.15),
+        paste_prob=0.5,
+        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
+        patch_shares=(0.45, 0.4, 0.15),
+        hard_focus=0.5,
+    ),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 
@@ -110,6 +124,8 @@ class Source:
     x_stretch: float
     """Multiply x by this to see the scene with its true proportions."""
     kind: str
+    hard: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    """Hard negatives (``hard_negatives.mine``): boxes away from every labelled person."""
 
 
 @dataclass(slots=True)
@@ -214,16 +230,28 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 
 def crop_source(
-    s: Source, rng: np.random.Generator, crop: int, scale: float, focus: bool, clear: bool = False
+    s: Source,
+    rng: np.random.Generator,
+    crop: int,
+    scale: float,
+    focus: bool,
+    clear: bool = False,
+    hard: bool = False,
 ) -> tuple[Image, FloatArray]:
     """A crop x crop window of the source after un-stretching and zooming by ``scale``: near a
-    person (``focus``), anywhere, or where no labelled person is (``clear``, when one is found)."""
+    person (``focus``), near a hard negative (``hard``), anywhere, or where no labelled person is
+    (``clear``, when one is found)."""
     ih, iw = s.image.shape[:2]
     sx, sy = scale * s.x_stretch, scale
     big_w, big_h = iw * sx, ih * sy
     scaled = s.boxes * np.array([sx, sy, sx, sy])
+    centres = None
     if focus and len(s.boxes):
-        b = scaled[rng.integers(len(scaled))]
+        centres = scaled
+    elif hard and len(s.hard):
+        centres = s.hard * np.array([sx, sy, sx, sy])
+    if centres is not None:
+        b = centres[rng.integers(len(centres))]
         x0 = (b[0] + b[2]) / 2 - rng.uniform(0.15, 0.85) * crop
         y0 = (b[1] + b[3]) / 2 - rng.uniform(0.15, 0.85) * crop
     else:
@@ -324,7 +352,11 @@ def make_sample(ts: TrainingSet, rng: np.random.Generator, cfg: AugmentConfig) -
         s = pool[int(rng.integers(len(pool)))]
         lo, hi = {"tp": cfg.tp_scale, "mp": cfg.mp_scale, "au": cfg.au_scale}[kind]
         focus = bool(len(s.boxes)) and rng.random() < cfg.person_focus
-        img, boxes = crop_source(s, rng, side, _log_uniform(rng, lo, hi), focus, clear=not focus)
+        # The draw only where hard negatives are used, so that other recipes keep their crops.
+        hard = not focus and cfg.hard_focus > 0 and bool(len(s.hard)) and rng.random() < cfg.hard_focus
+        img, boxes = crop_source(
+            s, rng, side, _log_uniform(rng, lo, hi), focus, clear=not (focus or hard), hard=hard
+        )
         if kind != "tp" and rng.random() < cfg.paste_prob:
             img = img.copy()
             pasted = paste_people(img, ts.patches, rng, cfg.paste, avoid=boxes, weights=ts.patch_weights)

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from drone_agent.training import hard_negatives
 from drone_agent.training.data import AugmentConfig, Sample, TrainingSet, load_training_set, make_sample
 from drone_agent.training.holdout import FrameValidator, load_frames, selection_score
 from drone_agent.training.loss import AnchorGrid, match, ssd_loss
@@ -240,18 +241,22 @@ class RunState:
             self.average.load_state_dict(ck["average"])
 
 
-def validator(cfg: TrainConfig) -> FrameValidator | None:
-    sets = tuple(load_frames(folder.name, load_dataset(folder)) for folder in cfg.validation)
-    if not sets:
-        return None
-    # The shipped manifest with this network's anchors (the shipped model's may be another
-    # network's: two heads or three), beside the checkpoints.
+def run_manifest(cfg: TrainConfig) -> Path:
+    """The shipped manifest with this network's anchors (the shipped model's may be another
+    network's: two heads or three), beside the checkpoints: what the detector needs to run them."""
     m = json.loads((cfg.stock_model.parent / MANIFEST).read_text())
     m["anchors"]["layers"] = anchors_json(anchor_layers_for(cfg.fine))
     manifest = (cfg.run_dir or cfg.out_dir) / "validate.json"
     manifest.parent.mkdir(parents=True, exist_ok=True)
     write_manifest(manifest, m)
-    return FrameValidator(sets, manifest, threads=cfg.threads)
+    return manifest
+
+
+def validator(cfg: TrainConfig) -> FrameValidator | None:
+    sets = tuple(load_frames(folder.name, load_dataset(folder)) for folder in cfg.validation)
+    if not sets:
+        return None
+    return FrameValidator(sets, run_manifest(cfg), threads=cfg.threads)
 
 
 def anchors_json(layers: tuple[AnchorLayer, ...]) -> list[dict[str, Any]]:
@@ -285,6 +290,10 @@ def train_model(
     )
     val = validator(cfg)
     model = build_model(cfg.stock_model, cfg.seed, cfg.context, cfg.init_from, cfg.fine)
+    if cfg.augment.hard_focus > 0:
+        # With the starting weights, also when resuming: the same spots as the run began with.
+        start = export_onnx(model, (cfg.run_dir or cfg.out_dir) / "start.onnx")
+        hard_negatives.mine(ts, start, run_manifest(cfg), cfg.augment.hard_min_score, threads=cfg.threads)
     for m in model.frozen_prefix():
         for p in m.parameters():
             p.requires_grad_(False)

@@ -4,6 +4,7 @@ run resumes exactly where it was, and validation keeps the best checkpoint."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -340,3 +341,24 @@ def test_calibration_crops_are_plain_training_crops_with_pasted_people() -> None
     only_pasted_land = AugmentConfig(crop=CROP, shares=(0.0, 1.0, 0.0, 0.0), paste_prob=1.0)
     crops = calibration_crops(synthetic_set(), 6, seed=0, cfg=only_pasted_land)
     assert len(crops) == 6 and all(c.shape == (1, CROP, CROP, 3) for c in crops)
+
+
+def test_a_hard_negative_recipe_mines_with_the_starting_weights(tmp_path: Path) -> None:
+    """hard_focus: before the first step the starting model (here the shipped one) is run over the
+    land frames, and where it fires away from the labels becomes a hard negative."""
+    ts = synthetic_set()
+    for s in ts.sources["mp"]:
+        s.boxes = s.boxes[:1]  # the other figures are now unlabelled: what the model finds there is false
+    shipped = models_dir() / "ssdlite_aerial.onnx"
+    cfg = tiny_config(
+        tmp_path,
+        steps=1,
+        run_dir=tmp_path / "run",
+        init_from=shipped,
+        fine=json.loads((models_dir() / "ssdlite_aerial.json").read_text())["training"]["fine"],
+        augment=replace(small_augment(), hard_focus=1.0, hard_min_score=0.05),
+    )
+    train_model(cfg, ts)
+    assert (tmp_path / "run" / "start.onnx").is_file()
+    spots = np.concatenate([s.hard for s in ts.sources["mp"]])
+    assert len(spots) > 0
