@@ -98,6 +98,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument("--limit-images", type=int, default=0, help="only N training images (smoke tests)")
     t.add_argument("--no-int8", action="store_true", help="skip the static int8 model")
     t.add_argument("--no-val", action="store_true", help="skip choosing the operating point")
+    s = sub.add_parser(
+        "soup",
+        help="average the weights of models that `models train` continued from one start (a weight soup)",
+    )
+    s.add_argument(
+        "models", nargs="+", type=Path, metavar="MODEL.onnx", help="fp32 models, each with its manifest"
+    )
+    s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--data", type=Path, default=None, help="training set, for int8 calibration crops")
+    s.add_argument(
+        "--land", type=Path, default=None, help="land training set (default: the shared aerial_land)"
+    )
+    s.add_argument("--cutouts", type=Path, default=None, help="people to paste into calibration crops")
+    s.add_argument("--val", type=Path, default=None, help="validation set (default: the shared aerial_dev)")
+    s.add_argument("--recipe", default="land-negatives", help="crop recipe of the calibration crops")
+    s.add_argument("--seed", type=int, default=0, help="seed of the calibration crops")
+    s.add_argument("--no-int8", action="store_true", help="skip the static int8 model")
+    s.add_argument("--no-val", action="store_true", help="skip choosing the operating point")
 
 
 def fetch(dest: Path, timeout: float) -> dict[str, str]:
@@ -124,7 +142,7 @@ def fetch(dest: Path, timeout: float) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.action == "train":
+    if args.action in ("train", "soup"):
         return train(args)
     from drone_agent.vision.detectors.caffe_ssd import mobilenet_ssd_dir
 
@@ -143,4 +161,4 @@ def train(args: argparse.Namespace) -> int:
             "install it with: pip install 'searchlight[train]'"
         ) from e
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    return cli.run(args)
+    return cli.soup(args) if args.action == "soup" else cli.run(args)

@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 
 SHIPPED_STEPS = 300
 SHIPPED_BATCH = 12
+CALIBRATION_CROPS = 96
 
 
 def repo_root() -> Path:
@@ -39,7 +40,8 @@ def _labelled(folder: Path, what: str) -> Path:
     return folder
 
 
-def run(args: argparse.Namespace) -> int:
+def _data(args: argparse.Namespace) -> tuple[Path, Path, Path, Path]:
+    """(training set, land training set, cut-outs, aerial_dev), each checked."""
     data = _labelled(args.data or data_root() / "aerial_train", "training set")
     land = _labelled(args.land or data_root() / "aerial_land", "land training set")
     cutouts = args.cutouts or data_root() / "person_cutouts"
@@ -48,6 +50,40 @@ def run(args: argparse.Namespace) -> int:
     dev = _labelled(args.val or data_root() / "aerial_dev", "validation set")
     if args.recipe not in RECIPES:
         raise StartupError(f"--recipe {args.recipe!r}: not one of {', '.join(RECIPES)}")
+    return data, land, cutouts, dev
+
+
+def choose_operating_point(manifest: Path, dev: Path, holdout: Path) -> None:
+    """``validate.choose_and_record`` on aerial_dev and the land hold-out; its summary on stdout."""
+    from drone_agent.training.validate import choose_and_record
+
+    summary = choose_and_record(manifest, [dev, holdout], holdout, threads=1)
+    json.dump(summary, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def soup(args: argparse.Namespace) -> int:
+    from drone_agent.training.data import load_training_set
+    from drone_agent.training.soup import soup as make_soup
+
+    data, land, cutouts, dev = _data(args)
+    for m in args.models:
+        if not m.is_file():
+            raise StartupError(f"{m}: no such file")
+    calibration = None
+    if not args.no_int8:
+        recipe = RECIPES[args.recipe]
+        ts = load_training_set(data, land, cutouts, 0, 600, args.seed, recipe.patch_shares)
+        calibration = (ts, CALIBRATION_CROPS, args.seed, recipe)
+    manifest = make_soup(args.models, args.out, models_dir() / STOCK_ONNX, calibration)
+    log.info("soup of %d models: %s", len(args.models), manifest)
+    if not args.no_val:
+        choose_operating_point(manifest, dev, write_holdout(land, data, args.out / "holdout_land"))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    data, land, cutouts, dev = _data(args)
     if args.stride4_head and args.no_context:
         raise StartupError("--stride4-head reads the context step's features: drop --no-context")
     if args.ema is not None and not (0.0 < args.ema < 1.0):
@@ -88,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         context=not args.no_context,
         fine=args.stride4_head,
         limit_images=args.limit_images,
-        calibration_crops=0 if args.no_int8 else 96,
+        calibration_crops=0 if args.no_int8 else CALIBRATION_CROPS,
         augment=RECIPES[args.recipe],
         **tuning,
     )
@@ -96,9 +132,5 @@ def run(args: argparse.Namespace) -> int:
     res = train(cfg, resume=args.resume)
     log.info("trained in %.0f s (step %d exported): %s", res.seconds, res.selected_step, res.onnx)
     if not args.no_val:
-        from drone_agent.training.validate import choose_and_record
-
-        summary = choose_and_record(out / f"{res.onnx.stem}.json", [dev, holdout], holdout, threads=1)
-        json.dump(summary, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        choose_operating_point(out / f"{res.onnx.stem}.json", dev, holdout)
     return 0

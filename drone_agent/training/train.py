@@ -498,15 +498,19 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
         "operating_point": {"threshold": 0.5, "scale": 1.0, "tiles": None, "proposals": dict(PROPOSAL_MODE)},
     }
     if res.int8 is not None:
-        m["int8"] = {
-            "file": res.int8.name,
-            "sha256": sha256_file(res.int8),
-            "quantisation": "onnxruntime.quantization.quantize_static, QDQ, per-channel, weights int8 "
-            f"(symmetric), activations uint8, MinMax calibration; kept fp32: {', '.join(FP32_LAYERS)}",
-            "calibration": f"{cfg.calibration_crops} training crops ({cfg.augment.crop} px, "
-            "no colour jitter)",
-        }
+        m["int8"] = int8_entry(res.int8, cfg.calibration_crops, cfg.augment.crop)
     return m
+
+
+def int8_entry(int8: Path, crops: int, crop_px: int) -> dict[str, Any]:
+    """The manifest's ``int8``: the file and how ``quantize`` made it."""
+    return {
+        "file": int8.name,
+        "sha256": sha256_file(int8),
+        "quantisation": "onnxruntime.quantization.quantize_static, QDQ, per-channel, weights int8 "
+        f"(symmetric), activations uint8, MinMax calibration; kept fp32: {', '.join(FP32_LAYERS)}",
+        "calibration": f"{crops} training crops ({crop_px} px, no colour jitter)",
+    }
 
 
 def write_manifest(path: Path, manifest: dict[str, Any]) -> None:

@@ -42,6 +42,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
         (["--lr=-1e-3"], "--lr -0.001: must be a positive number"),
         (["--validate-every", "0"], "--validate-every 0: must be a positive number"),
         (["--steps=-1"], "--steps -1: must be 0 or more"),
+        (["--ema", "1.0"], "--ema 1.0: a decay between 0 and 1"),
+        (["--ema", "nan"], "--ema nan: a decay between 0 and 1"),
     ],
 )
 def test_bad_flags_stop_before_any_work(
@@ -65,3 +67,16 @@ def test_the_defaults_are_the_shipped_recipe() -> None:
         None,
         None,
     )
+
+
+def test_a_soup_of_missing_models_stops_before_any_work(folders: list[str], tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    from drone_agent.training import cli
+
+    parser = argparse.ArgumentParser()
+    models.configure(parser)
+    data = [f for f in folders if f not in ("--run-dir", str(tmp_path / "run"))]
+    args = parser.parse_args(["soup", "a.onnx", "b.onnx", "--out", str(tmp_path / "soup"), *data])
+    with pytest.raises(StartupError, match=r"a\.onnx: no such file"):
+        cli.soup(args)
+    assert not (tmp_path / "soup").exists()
