@@ -73,7 +73,7 @@ def soup(args: argparse.Namespace) -> int:
     calibration = None
     if not args.no_int8:
         recipe = RECIPES[args.recipe]
-        ts = load_training_set(data, land, cutouts, 0, 600, args.seed, recipe.patch_shares)
+        ts = load_training_set(data, land, cutouts, seed=args.seed, patch_shares=recipe.patch_shares)
         calibration = (ts, CALIBRATION_CROPS, args.seed, recipe)
     manifest = make_soup(args.models, args.out, models_dir() / STOCK_ONNX, calibration)
     log.info("soup of %d models: %s", len(args.models), manifest)

@@ -252,11 +252,13 @@ def run_manifest(cfg: TrainConfig) -> Path:
     return manifest
 
 
-def validator(cfg: TrainConfig) -> FrameValidator | None:
+def validator(cfg: TrainConfig, manifest: Path) -> FrameValidator | None:
+    """Whole-frame validation on ``cfg.validation``, the checkpoints run with ``manifest``
+    (``run_manifest``); None without validation sets."""
     sets = tuple(load_frames(folder.name, load_dataset(folder)) for folder in cfg.validation)
     if not sets:
         return None
-    return FrameValidator(sets, run_manifest(cfg), threads=cfg.threads)
+    return FrameValidator(sets, manifest, threads=cfg.threads)
 
 
 def anchors_json(layers: tuple[AnchorLayer, ...]) -> list[dict[str, Any]]:
@@ -288,12 +290,13 @@ def train_model(
         ts.persons,
         len(ts.patches),
     )
-    val = validator(cfg)
+    manifest = run_manifest(cfg)
+    val = validator(cfg, manifest)
     model = build_model(cfg.stock_model, cfg.seed, cfg.context, cfg.init_from, cfg.fine)
     if cfg.augment.hard_focus > 0:
         # With the starting weights, also when resuming: the same spots as the run began with.
         start = export_onnx(model, (cfg.run_dir or cfg.out_dir) / "start.onnx")
-        hard_negatives.mine(ts, start, run_manifest(cfg), cfg.augment.hard_min_score, threads=cfg.threads)
+        hard_negatives.mine(ts, start, manifest, cfg.augment.hard_min_score, threads=cfg.threads)
     for m in model.frozen_prefix():
         for p in m.parameters():
             p.requires_grad_(False)

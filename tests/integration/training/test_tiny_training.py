@@ -298,13 +298,13 @@ def test_validation_keeps_the_best_checkpoint(tmp_path: Path) -> None:
 def test_validation_scores_with_the_trained_networks_anchors(tmp_path: Path, fine: bool) -> None:
     """Whatever network the shipped manifest describes (two heads or three), the validator reads
     the checkpoints with the anchors of the network being trained."""
-    from drone_agent.training.train import validator
+    from drone_agent.training.train import run_manifest, validator
     from drone_agent.vision.detectors.aerial_ssd import aerial_anchors, anchor_layers
 
     cfg = tiny_config(
         tmp_path, run_dir=tmp_path / "run", validation=(labelled_folder(tmp_path / "v", 1),), fine=fine
     )
-    val = validator(cfg)
+    val = validator(cfg, run_manifest(cfg))
     assert val is not None
     layers = anchor_layers(json.loads(val.manifest.read_text())["anchors"])
     model = build_model(STOCK, seed=0, context=True, fine=fine).eval()
