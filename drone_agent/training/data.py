@@ -112,6 +112,15 @@ RECIPES: dict[str, AugmentConfig] = {
         patch_shares=(0.45, 0.4, 0.15),
         hard_focus=0.5,
     ),
+    # As land-negatives, with pasted people boxed as the annotators box real ones (their own
+    # labelled box, carried along; a cut-out's mask box widened): mask boxes taught the network
+    # boxes 0.88 times as tall as the labels, which costs matches at IoU 0.5 on small people.
+    "land-annotated": AugmentConfig(
+        shares=(0.1, 0.35, 0.4, 0.15),
+        paste_prob=0.5,
+        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0), label="annotated"),
+        patch_shares=(0.45, 0.4, 0.15),
+    ),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 

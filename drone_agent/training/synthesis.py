@@ -4,7 +4,9 @@ A pasted person must look like one filmed there, or the network learns the paste
 person: the mask follows the body (an RGBA cut-out's alpha, or GrabCut inside a labelled box, not
 an ellipse that carries a halo of sea or sand), ground-level cut-outs are foreshortened for the
 drone's view angle, each casts a soft shadow in one sun direction per crop, and the patch gets the
-background's sharpness and sensor noise. Its box is the box of its pasted mask, so labels stay exact.
+background's sharpness and sensor noise. Its box is computed from where it was pasted: the box of
+its mask, or (``PasteConfig.label``) its own labelled box carried along, as the annotators of the
+data it is judged on draw boxes.
 
 Images are RGB uint8; masks float32 0..1; boxes (x1, y1, x2, y2) pixels.
 """
@@ -15,6 +17,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -33,6 +36,9 @@ class PersonPatch:
     """The person's silhouette, 0..1, the size of ``image``."""
     upright: bool
     """A ground-level photograph (foreshortened when pasted) rather than a view from above."""
+    box: tuple[float, float, float, float] | None = None
+    """The person's box as an annotator drew it, patch pixels; None for a cut-out, whose box is
+    its mask's widened the way annotators widen theirs (``ANNOTATOR_PAD``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +56,25 @@ class PasteConfig:
     max_blur_sigma: float = 1.2
     max_upscale: float = 1.5
     """A patch is never enlarged beyond this."""
+    label: Literal["mask", "annotated"] = "mask"
+    """A pasted person's box: the box of its mask ("mask"), or as the data sets' annotators draw
+    one ("annotated", ``PersonPatch.box``). Annotators' boxes of people seen from the air are
+    looser than the body: on Manipal's and TinyPerson's training frames the labelled box is a
+    median 1.27-1.31 times as tall and 1.14-1.36 times as wide as GrabCut's mask of the person, and a
+    model taught mask boxes draws boxes 0.88 times as tall as the labels it is judged by."""
+
+
+ANNOTATOR_PAD = (0.1, 1.0)
+"""Each side of a cut-out's mask box is widened by max(0.1 of the box, 1 px) (pasted pixels): an
+annotator's box takes in the blurred edge of a small person, a pixel or two, and some margin."""
+
+
+def annotated_box(tight: tuple[int, int, int, int]) -> tuple[float, float, float, float]:
+    """A mask's box widened by ``ANNOTATOR_PAD``."""
+    share, least = ANNOTATOR_PAD
+    px = max(least, share * (tight[2] - tight[0]))
+    py = max(least, share * (tight[3] - tight[1]))
+    return (tight[0] - px, tight[1] - py, tight[2] + px, tight[3] + py)
 
 
 def tight_mask(image: Image, box: tuple[float, float, float, float], iterations: int = 3) -> Mask | None:
@@ -110,7 +135,8 @@ def patches_from_boxes(
         patch = np.ascontiguousarray(cut, dtype=np.uint8)
         mask = tight_mask(patch, ((x1 - a) * x_stretch, y1 - b, (x2 - a) * x_stretch, y2 - b))
         if mask is not None:
-            out.append(PersonPatch(patch, mask, upright=False))
+            label = ((x1 - a) * x_stretch, y1 - b, (x2 - a) * x_stretch, y2 - b)
+            out.append(PersonPatch(patch, mask, upright=False, box=label))
     return out
 
 
@@ -174,6 +200,20 @@ def _overlaps(box: tuple[float, float, float, float], others: list[list[float]] 
     return any(box[0] < o[2] and o[0] < box[2] and box[1] < o[3] and o[1] < box[3] for o in others)
 
 
+def _label_in_patch(
+    p: PersonPatch, tight: tuple[int, int, int, int], label: str, hw: tuple[int, int]
+) -> tuple[float, float, float, float]:
+    """The pasted person's box in the pixels of its resized patch (``hw``; it may reach past the
+    patch's edge), by ``PasteConfig.label``."""
+    if label == "mask":
+        return tight
+    if p.box is None:
+        return annotated_box(tight)
+    ky, kx = hw[0] / p.image.shape[0], hw[1] / p.image.shape[1]
+    x1, y1, x2, y2 = p.box
+    return (x1 * kx, y1 * ky, x2 * kx, y2 * ky)
+
+
 def paste_people(
     img: Image,
     patches: list[PersonPatch],
@@ -217,10 +257,16 @@ def paste_people(
         tight = mask_box(mask)
         if tight is None or tight[3] - tight[1] < 3 or tight[2] - tight[0] < 2:
             continue
+        label = _label_in_patch(p, tight, cfg.label, (ph, pw))
         for _try in range(6):
             x = int(rng.integers(pad, side_w - pw - pad + 1))
             y = int(rng.integers(pad, side_h - ph - pad + 1))
-            box = (x + tight[0], y + tight[1], x + tight[2], y + tight[3])
+            box = (
+                max(0.0, x + label[0]),
+                max(0.0, y + label[1]),
+                min(float(side_w), x + label[2]),
+                min(float(side_h), y + label[3]),
+            )
             if not _overlaps(box, placed):
                 break
         else:

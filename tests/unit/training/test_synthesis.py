@@ -1,11 +1,14 @@
-"""Copy-paste synthesis: tight masks, and boxes that are exactly the pasted people."""
+"""Copy-paste synthesis: tight masks, and boxes drawn from where the people were pasted."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import cv2
 import numpy as np
 
 from drone_agent.training.synthesis import (
+    ANNOTATOR_PAD,
     PasteConfig,
     PersonPatch,
     mask_box,
@@ -110,3 +113,50 @@ def test_grabcut_keeps_the_person_and_drops_the_ground() -> None:
 def test_patches_are_cut_only_where_grabcut_finds_a_person() -> None:
     flat = np.full((100, 100, 3), 90, np.uint8)  # nothing to tell apart from the ground
     assert patches_from_boxes(flat, np.array([[30.0, 20.0, 50.0, 70.0]])) == []
+
+
+def pasted_twice(patch: PersonPatch, cfg: PasteConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The same paste (same seed, same place) labelled by its mask and as annotated."""
+    out = []
+    for label in ("mask", "annotated"):
+        canvas = np.full((256, 256, 3), 110, np.uint8)
+        out.append(paste_people(canvas, [patch], np.random.default_rng(seed), replace(cfg, label=label)))
+    return out[0], out[1]
+
+
+def test_annotated_labels_widen_a_cutouts_mask_box_as_annotators_do() -> None:
+    cfg = PasteConfig(count=(3, 3), height=(8.0, 40.0), shadow_prob=0.0)
+    share, least = ANNOTATOR_PAD
+    for seed in range(4):
+        tight, annotated = pasted_twice(red_cutout(), cfg, seed)
+        assert len(tight) == len(annotated) >= 1
+        for t, a in zip(tight, annotated, strict=True):
+            px, py = max(least, share * (t[2] - t[0])), max(least, share * (t[3] - t[1]))
+            np.testing.assert_allclose(a, [t[0] - px, t[1] - py, t[2] + px, t[3] + py], atol=1e-9)
+
+
+def test_annotated_labels_carry_a_cut_persons_own_box_along() -> None:
+    """A person cut from a frame keeps its labelled box, scaled and moved with the patch."""
+    mask = np.pad(figure(40, 16), 8)  # 56 x 32
+    img = np.zeros((*mask.shape, 3), np.uint8)
+    img[mask > 0] = RED
+    body = mask_box(mask) or (0, 0, 1, 1)
+    labelled = (body[0] - 3.0, body[1] - 5.0, body[2] + 3.0, body[3] + 4.0)  # looser, as annotators draw
+    patch = PersonPatch(img, mask, upright=False, box=labelled)
+    cfg = PasteConfig(count=(1, 1), height=(30.0, 30.0), shadow_prob=0.0)
+    (t,), (a,) = pasted_twice(patch, cfg, 2)
+    ky = round(56 * 30.0 / (body[3] - body[1])) / 56
+    assert abs((t[1] - a[1]) - 5 * ky) <= 1.0 and abs((a[3] - t[3]) - 4 * ky) <= 1.0, (t, a)
+    assert 3 * 0.85 * ky - 1 <= t[0] - a[0] <= 3 * 1.15 * ky + 1, (t, a)
+    assert 3 * 0.85 * ky - 1 <= a[2] - t[2] <= 3 * 1.15 * ky + 1, (t, a)
+
+
+def test_cut_people_keep_their_labelled_box() -> None:
+    rng = np.random.default_rng(0)
+    img = np.clip(rng.normal((70, 120, 60), 10, (100, 60, 3)), 0, 255).astype(np.uint8)
+    img[20:80, 18:42][figure(60, 24) > 0] = (200, 60, 50)
+    (p,) = patches_from_boxes(img, np.array([[16.0, 18.0, 44.0, 82.0]]))
+    assert p.box is not None
+    x1, y1, x2, y2 = p.box
+    assert abs((x2 - x1) - 28.0) < 1e-6 and abs((y2 - y1) - 64.0) < 1e-6
+    assert p.image.shape[0] > y2 and p.image.shape[1] > x2
