@@ -121,6 +121,14 @@ RECIPES: dict[str, AugmentConfig] = {
         paste=PasteConfig(count=(2, 8), height=(8.0, 48.0), label="annotated"),
         patch_shares=(0.45, 0.4, 0.15),
     ),
+    # land-annotated and land-hard together: boxes as annotated, false alarms as negatives.
+    "land-annotated-hard": AugmentConfig(
+        shares=(0.1, 0.35, 0.4, 0.15),
+        paste_prob=0.5,
+        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0), label="annotated"),
+        patch_shares=(0.45, 0.4, 0.15),
+        hard_focus=0.5,
+    ),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 
