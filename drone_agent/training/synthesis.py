@@ -133,9 +133,9 @@ def patches_from_boxes(
                 cv2.resize(cut, (max(2, round(cut.shape[1] * x_stretch)), cut.shape[0])), np.uint8
             )
         patch = np.ascontiguousarray(cut, dtype=np.uint8)
-        mask = tight_mask(patch, ((x1 - a) * x_stretch, y1 - b, (x2 - a) * x_stretch, y2 - b))
+        label = ((x1 - a) * x_stretch, y1 - b, (x2 - a) * x_stretch, y2 - b)
+        mask = tight_mask(patch, label)
         if mask is not None:
-            label = ((x1 - a) * x_stretch, y1 - b, (x2 - a) * x_stretch, y2 - b)
             out.append(PersonPatch(patch, mask, upright=False, box=label))
     return out
 
