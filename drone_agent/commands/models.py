@@ -69,11 +69,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     t.add_argument(
         "--recipe",
         default="land1",
-        help="crop recipe: land1, small-land, land-negatives (the shipped run's) or land-negatives-320; "
-        "see RECIPES in drone_agent/training/data.py",
+        help="crop recipe: land1, small-land, land-negatives, land-hard, land-annotated, "
+        "land-annotated-hard (the shipped runs') and others; see RECIPES in drone_agent/training/data.py",
     )
     t.add_argument("--lr", type=float, default=None, help="peak learning rate (default 1e-3)")
     t.add_argument("--warmup", type=int, default=None, help="linear warm-up steps (default 50)")
+    t.add_argument(
+        "--giou",
+        type=float,
+        default=None,
+        metavar="WEIGHT",
+        help="add WEIGHT x (1 - generalised IoU) of the decoded boxes to the box loss, e.g. 2 (default 0)",
+    )
     t.add_argument(
         "--ema",
         type=float,

@@ -92,13 +92,18 @@ def run(args: argparse.Namespace) -> int:
         raise StartupError(f"--init-from {args.init_from}: no such file")
     tuning = {
         k: v
-        for k, v in (("lr", args.lr), ("warmup", args.warmup), ("validate_every", args.validate_every))
+        for k, v in (
+            ("lr", args.lr),
+            ("warmup", args.warmup),
+            ("validate_every", args.validate_every),
+            ("giou", args.giou),
+        )
         if v is not None
     }
     if args.steps is not None and args.steps < 0:
         raise StartupError(f"--steps {args.steps}: must be 0 or more (0: export --init-from as it is)")
     for k, v in tuning.items():
-        if not (math.isfinite(v) and v > 0) and not (k == "warmup" and v == 0):
+        if not (math.isfinite(v) and v > 0) and not (k in ("warmup", "giou") and v == 0):
             raise StartupError(f"--{k.replace('_', '-')} {v}: must be a positive number")
     run_dir = args.run_dir or repo_root() / "out" / "train"
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""Anchor matching (numpy) and the SSD loss (PyTorch): focal loss on the person logit, smooth L1 on boxes.
+"""Anchor matching (numpy) and the SSD loss (PyTorch): focal loss on the person logit, smooth L1 on
+boxes, and optionally a generalised-IoU term on the decoded boxes.
 
 Small people rarely overlap any anchor by IoU 0.5 (a 10 px person is offset by up to half a
 stride from the nearest anchor centre), so each person is also given the anchor of its own cell
@@ -130,6 +131,32 @@ def _centres_inside(
     return np.asarray(inside.any(axis=1))
 
 
+def decode(enc: Tensor, anchors: Tensor) -> Tensor:
+    """(ty, tx, th, tw) relative to anchors (x1, y1, x2, y2) → boxes (x1, y1, x2, y2): ``encode``
+    inverted, in torch so that a loss on the boxes reaches the encodings."""
+    sy, sx, sh, sw = BOX_CODER_SCALES
+    ah, aw = anchors[:, 3] - anchors[:, 1], anchors[:, 2] - anchors[:, 0]
+    ay, ax = (anchors[:, 1] + anchors[:, 3]) / 2, (anchors[:, 0] + anchors[:, 2]) / 2
+    cy, cx = enc[:, 0] / sy * ah + ay, enc[:, 1] / sx * aw + ax
+    # exp of a wild early prediction must not overflow to inf (and the loss to NaN).
+    h = torch.exp(torch.clamp(enc[:, 2] / sh, max=4.0)) * ah
+    w = torch.exp(torch.clamp(enc[:, 3] / sw, max=4.0)) * aw
+    return torch.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], dim=1)
+
+
+def giou_loss(pred: Tensor, target: Tensor) -> Tensor:
+    """Per pair of (x1, y1, x2, y2) boxes, 1 - generalised IoU (Rezatofighi et al. 2019): the IoU
+    the detector is scored by, with a gradient even where the boxes do not overlap."""
+    lt, rb = torch.maximum(pred[:, :2], target[:, :2]), torch.minimum(pred[:, 2:], target[:, 2:])
+    inter = (rb - lt).clamp(min=0).prod(dim=1)
+    area_p = (pred[:, 2:] - pred[:, :2]).prod(dim=1)
+    area_t = (target[:, 2:] - target[:, :2]).prod(dim=1)
+    union = area_p + area_t - inter
+    hull = (torch.maximum(pred[:, 2:], target[:, 2:]) - torch.minimum(pred[:, :2], target[:, :2])).prod(dim=1)
+    iou = inter / union.clamp(min=1e-6)
+    return 1 - iou + (hull - union) / hull.clamp(min=1e-6)
+
+
 @dataclass(frozen=True, slots=True)
 class LossParts:
     total: Tensor
@@ -145,9 +172,13 @@ def ssd_loss(
     targets: Tensor,
     gamma: float = 2.0,
     alpha: float = 0.25,
+    anchors: Tensor | None = None,
+    giou_weight: float = 0.0,
 ) -> LossParts:
     """Sigmoid focal loss on the person logit over all anchors not left out, plus smooth L1 on the
-    positives' encodings; both per positive (at least one per image, so empty crops still count)."""
+    positives' encodings, plus ``giou_weight`` times 1 - GIoU of their decoded boxes (``anchors``:
+    the grid's boxes, needed then); all per positive (at least one per image, so empty crops still
+    count)."""
     valid = labels >= 0
     pos = labels == 1
     n_pos = int(pos.sum())
@@ -161,6 +192,12 @@ def ssd_loss(
     cls = (a_t * ce * (1 - p_t) ** gamma).sum() / norm
     if n_pos:
         box = nnf.smooth_l1_loss(box_pred[pos], targets[pos], beta=1.0, reduction="sum") / norm
+        if giou_weight:
+            if anchors is None:
+                raise ValueError("a GIoU term needs the anchors")
+            a = anchors.expand(labels.shape[0], -1, -1)[pos]
+            pair = giou_loss(decode(box_pred[pos], a), decode(targets[pos], a))
+            box = box + giou_weight * pair.sum() / norm
     else:
         box = box_pred.sum() * 0.0
     return LossParts(cls + box, cls.detach(), box.detach(), n_pos)

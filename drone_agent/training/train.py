@@ -61,6 +61,8 @@ STOCK_ONNX = "ssdlite_mobilenet_v2_person.onnx"
 NAME = "ssdlite_aerial"
 
 CHECKPOINT = "checkpoint.pt"
+# Recipe keys added after checkpoints were written, with the value those checkpoints ran with.
+RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0}
 BEST = "best.pt"
 
 
@@ -87,6 +89,9 @@ class TrainConfig:
     lr: float = 1e-3
     weight_decay: float = 1e-4
     warmup: int = 50
+    giou: float = 0.0
+    """Weight of the generalised-IoU term on the positives' decoded boxes (``ssd_loss``; 0: smooth L1
+    on the encodings alone, as every run before land16)."""
     ema: float = 0.0
     """Validate and export the moving average of the weights, with this decay a step
     (``WeightAverage``; 0: the weights as the last step left them)."""
@@ -116,6 +121,7 @@ class TrainConfig:
             "lr",
             "weight_decay",
             "warmup",
+            "giou",
             "ema",
             "seed",
             "context",
@@ -224,8 +230,9 @@ class RunState:
 
     def load(self, path: Path, recipe: dict[str, Any]) -> None:
         ck = torch.load(path, weights_only=False)
-        if ck["recipe"] != recipe:
-            diff = sorted(k for k in set(recipe) | set(ck["recipe"]) if recipe.get(k) != ck["recipe"].get(k))
+        written = RECIPE_DEFAULTS | ck["recipe"]
+        if written != recipe:
+            diff = sorted(k for k in set(recipe) | set(written) if recipe.get(k) != written.get(k))
             raise StartupError(
                 f"{path} was written by another recipe (differs in {', '.join(diff)}); "
                 "use another --run-dir or the same settings"
@@ -313,6 +320,7 @@ def train_model(
         state.load(ck_path, cfg.recipe())
         log.info("resumed at step %d of %d", state.step, cfg.steps)
     grid = AnchorGrid.build(anchor_layers_for(cfg.fine), cfg.augment.crop)
+    anchors = torch.from_numpy(grid.boxes.astype(np.float32))
     best_weights: dict[str, torch.Tensor] | None = None
     model.train()
     t0 = time.perf_counter() - state.seconds
@@ -323,7 +331,7 @@ def train_model(
         for g in opt.param_groups:
             g["lr"] = lr_at(step, cfg)
         box, logits = model(images)
-        parts = ssd_loss(box, logits, labels, targets)
+        parts = ssd_loss(box, logits, labels, targets, anchors=anchors, giou_weight=cfg.giou)
         opt.zero_grad(set_to_none=True)
         parts.total.backward()  # type: ignore[no-untyped-call]  # torch leaves backward() unannotated
         torch.nn.utils.clip_grad_norm_(params, 10.0)
@@ -480,6 +488,7 @@ def manifest_for(cfg: TrainConfig, res: TrainResult) -> dict[str, Any]:
             "crop": cfg.augment.crop,
             "crops_seen": res.crops,
             "lr": cfg.lr,
+            "giou": cfg.giou,
             "ema": cfg.ema,
             "seed": cfg.seed,
             "threads": cfg.threads,

@@ -86,19 +86,22 @@ def tiny_config(tmp_path: Path, **extra: Any) -> TrainConfig:
     return TrainConfig(**(base | extra))
 
 
-def test_a_few_steps_on_a_few_crops_lower_the_loss() -> None:
+@pytest.mark.parametrize("giou", [0.0, 2.0])
+def test_a_few_steps_on_a_few_crops_lower_the_loss(giou: float) -> None:
     torch.set_num_threads(2)
     ts = synthetic_set()
     rng = np.random.default_rng(0)
     samples = [make_sample(ts, rng, small_augment()) for _ in range(4)]
-    images, labels, targets = samples_to_batch(samples, AnchorGrid.build(AERIAL_ANCHORS, CROP))
+    grid = AnchorGrid.build(AERIAL_ANCHORS, CROP)
+    anchors = torch.from_numpy(grid.boxes.astype(np.float32))
+    images, labels, targets = samples_to_batch(samples, grid)
     assert int((labels == 1).sum()) > 0
     model = build_model(STOCK, seed=0, context=True)
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-3)
     losses = []
     for _ in range(8):
         box, logits = model(images)
-        parts = ssd_loss(box, logits, labels, targets)
+        parts = ssd_loss(box, logits, labels, targets, anchors=anchors, giou_weight=giou)
         opt.zero_grad()
         parts.total.backward()  # type: ignore[no-untyped-call]  # torch leaves backward() unannotated
         opt.step()
@@ -230,8 +233,36 @@ def test_resume_refuses_another_recipe_and_a_missing_checkpoint(tmp_path: Path) 
         train_model(
             tiny_config(tmp_path, steps=2, run_dir=tmp_path / "r", lr=5e-4), synthetic_set(), resume=True
         )
+    with pytest.raises(StartupError, match="giou"):
+        train_model(
+            tiny_config(tmp_path, steps=2, run_dir=tmp_path / "r", giou=2.0), synthetic_set(), resume=True
+        )
     with pytest.raises(StartupError, match="nothing to resume"):
         train_model(tiny_config(tmp_path, steps=2, run_dir=tmp_path / "empty"), synthetic_set(), resume=True)
+
+
+def test_a_checkpoint_from_before_a_recipe_key_resumes_with_its_old_value(tmp_path: Path) -> None:
+    """Checkpoints written before ``giou`` existed ran without the term: they resume as giou 0."""
+    cfg = tiny_config(tmp_path, steps=3, run_dir=tmp_path / "r", checkpoint_every=1)
+    import drone_agent.training.train as tr
+
+    class StopError(Exception):
+        pass
+
+    real_save = tr.RunState.save
+
+    def save_old_then_stop(self: tr.RunState, path: Path, recipe: dict[str, Any]) -> None:
+        real_save(self, path, {k: v for k, v in recipe.items() if k != "giou"})
+        raise StopError
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tr.RunState, "save", save_old_then_stop)
+        with pytest.raises(StopError):
+            train_model(cfg, synthetic_set())
+    assert "giou" not in torch.load(tmp_path / "r" / CHECKPOINT, weights_only=False)["recipe"]
+    assert train_model(cfg, synthetic_set(), resume=True)[1].step == 3
+    with pytest.raises(StartupError, match="giou"):
+        train_model(replace(cfg, giou=1.0), synthetic_set(), resume=True)
 
 
 def test_a_run_continues_from_init_from_and_resume_checks_the_file(tmp_path: Path) -> None:

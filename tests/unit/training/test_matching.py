@@ -9,7 +9,7 @@ pytest.importorskip("torch")
 
 import torch
 
-from drone_agent.training.loss import AnchorGrid, encode, match, ssd_loss
+from drone_agent.training.loss import AnchorGrid, decode, encode, giou_loss, match, ssd_loss
 from drone_agent.training.train import AERIAL_ANCHORS
 from drone_agent.vision.detectors.aerial_ssd import aerial_anchors, padded_input_hw
 from drone_agent.vision.detectors.ssd import decode_boxes
@@ -32,6 +32,63 @@ def test_encode_then_decode_gives_the_box_back() -> None:
     norm = anchors[:, [1, 0, 3, 2]].astype(np.float32)
     dec = decode_boxes(enc, norm)
     np.testing.assert_allclose(dec[:, [1, 0, 3, 2]], gt, atol=1e-3)
+
+
+def test_the_torch_decode_inverts_encode() -> None:
+    """The GIoU term decodes in torch; it must agree with the coder the targets are made with."""
+    anchors = AnchorGrid.build(AERIAL_ANCHORS, 64).boxes[:5]
+    gt = anchors + np.array([1.5, -2.0, 3.0, 4.0])
+    back = decode(torch.from_numpy(encode(gt, anchors)), torch.from_numpy(anchors.astype(np.float32)))
+    np.testing.assert_allclose(back.numpy(), gt, atol=1e-3)
+
+
+def test_giou_of_known_boxes() -> None:
+    a = torch.tensor([[0.0, 0.0, 10.0, 10.0]] * 3)
+    b = torch.tensor([[0.0, 0.0, 10.0, 10.0], [5.0, 0.0, 15.0, 10.0], [20.0, 0.0, 30.0, 10.0]])
+    # identical: 0; half overlap: IoU 1/3, hull = union; apart by 10: IoU 0, hull 300 vs union 200.
+    np.testing.assert_allclose(giou_loss(a, b).numpy(), [0.0, 2 / 3, 1 + 100 / 300], atol=1e-6)
+
+
+def _one_person_batch() -> tuple[AnchorGrid, torch.Tensor, torch.Tensor]:
+    grid = AnchorGrid.build(AERIAL_ANCHORS, 64)
+    labels, targets = match(grid, np.array([[20.0, 18.0, 28.0, 36.0]]), np.zeros((0, 4)))
+    return grid, torch.from_numpy(labels[None]), torch.from_numpy(targets[None])
+
+
+def test_the_giou_term_pulls_boxes_onto_the_person() -> None:
+    """Gradient steps on the GIoU term alone bring the positives' decoded boxes onto the person."""
+    grid, labels, targets = _one_person_batch()
+    anchors = torch.from_numpy(grid.boxes.astype(np.float32))
+    pos = labels[0] == 1
+    box = (targets + torch.tensor([3.0, -3.0, 1.0, -1.0])).requires_grad_(True)
+    logits = torch.zeros(1, len(grid.boxes), 2)
+
+    def mean_giou() -> float:
+        pred, gt = decode(box.detach()[0][pos], anchors[pos]), decode(targets[0][pos], anchors[pos])
+        return float((1 - giou_loss(pred, gt)).mean())
+
+    start = mean_giou()
+    opt = torch.optim.SGD([box], lr=5.0)
+    for _ in range(50):
+        plain = ssd_loss(box, logits, labels, targets, anchors=anchors)
+        both = ssd_loss(box, logits, labels, targets, anchors=anchors, giou_weight=2.0)
+        opt.zero_grad()
+        (both.total - plain.total).backward()
+        opt.step()
+    assert start < 0.3 and mean_giou() > 0.6, (start, mean_giou())
+
+
+def test_without_its_weight_the_giou_term_leaves_the_loss_as_it_was() -> None:
+    grid, labels, targets = _one_person_batch()
+    box = targets + 0.5
+    logits = torch.zeros(1, len(grid.boxes), 2)
+    anchors = torch.from_numpy(grid.boxes.astype(np.float32))
+    old = ssd_loss(box, logits, labels, targets)
+    assert float(ssd_loss(box, logits, labels, targets, anchors=anchors).total) == float(old.total)
+    with_term = ssd_loss(box, logits, labels, targets, anchors=anchors, giou_weight=1.0)
+    assert float(with_term.box) > float(old.box)
+    with pytest.raises(ValueError, match="needs the anchors"):
+        ssd_loss(box, logits, labels, targets, giou_weight=1.0)
 
 
 def test_a_ten_pixel_person_gets_an_anchor_and_tiny_ones_are_not_background() -> None:

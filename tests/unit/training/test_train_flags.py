@@ -44,6 +44,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
         (["--steps=-1"], "--steps -1: must be 0 or more"),
         (["--ema", "1.0"], "--ema 1.0: a decay between 0 and 1"),
         (["--ema", "nan"], "--ema nan: a decay between 0 and 1"),
+        (["--giou", "inf"], "--giou inf: must be a positive number"),
+        (["--giou=-2"], "--giou -2.0: must be a positive number"),
     ],
 )
 def test_bad_flags_stop_before_any_work(
