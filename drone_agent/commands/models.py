@@ -110,7 +110,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="average the weights of models that `models train` continued from one start (a weight soup)",
     )
     s.add_argument(
-        "models", nargs="+", type=Path, metavar="MODEL.onnx", help="fp32 models, each with its manifest"
+        "models",
+        nargs="+",
+        type=Path,
+        metavar="MODEL.onnx",
+        help="fp32 models or soups, each with its manifest",
     )
     s.add_argument("--out", type=Path, required=True, help="output folder")
     s.add_argument("--data", type=Path, default=None, help="training set, for int8 calibration crops")

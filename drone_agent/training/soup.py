@@ -3,7 +3,8 @@
 Runs continued from one model stay in one basin of the loss, where the mean of their weights
 scores better than each of them and costs nothing at inference (Wortsman et al. 2022, "Model
 soups"). ``searchlight models soup`` averages fp32 models that ``models train`` exported, then
-quantises and records the result as a training run does.
+quantises and records the result as a training run does. A soup may go into another soup: it
+counts as the models it holds, so the result is the plain mean of every trained model in it.
 """
 
 from __future__ import annotations
@@ -11,8 +12,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from typing import Any
-
-import torch
 
 from drone_agent.training.data import AugmentConfig, TrainingSet
 from drone_agent.training.model import AerialSsd
@@ -43,6 +42,19 @@ def ingredient_manifest(model: Path) -> dict[str, Any]:
     return m
 
 
+SOUP_COMMAND = "searchlight models soup"
+SOUP_BASE = "the mean of the weights of the models in training.ingredients, each fine-tuned from "
+
+
+def trained_models(path: Path, manifest: dict[str, Any]) -> list[dict[str, Any]]:
+    """The trained models a model holds, as the soup manifest records them: itself, or a soup's
+    ingredients."""
+    if manifest["training"].get("command") == SOUP_COMMAND:
+        held: list[dict[str, Any]] = manifest["training"]["ingredients"]
+        return held
+    return [{"file": path.name, "sha256": manifest["sha256"], "training": manifest["training"]}]
+
+
 def network_of(manifests: list[dict[str, Any]]) -> tuple[bool, bool]:
     """(context, fine) shared by every ingredient; refuses a mix of networks."""
     kinds = {
@@ -53,13 +65,17 @@ def network_of(manifests: list[dict[str, Any]]) -> tuple[bool, bool]:
     return kinds.pop()
 
 
-def average(models: list[Path], stock_model: Path, context: bool, fine: bool) -> AerialSsd:
-    """The network holding the mean of the models' weights."""
+def average(
+    models: list[Path], stock_model: Path, context: bool, fine: bool, weights: list[int] | None = None
+) -> AerialSsd:
+    """The network holding the mean of the models' weights, model i counted ``weights[i]`` times."""
     states = []
     for path in models:
         net = build_model(stock_model, seed=0, context=context, fine=fine, init_from=path)
         states.append(net.state_dict())
-    mean = {k: torch.stack([s[k].float() for s in states]).mean(dim=0) for k in states[0]}
+    counts = weights or [1] * len(models)
+    total = sum(counts)
+    mean = {k: sum(n * s[k].float() for n, s in zip(counts, states, strict=True)) / total for k in states[0]}
     net.load_state_dict(mean)
     net.eval()
     return net
@@ -80,24 +96,19 @@ def soup(
         raise StartupError("the same model is given twice")
     manifests = [ingredient_manifest(m) for m in models]
     context, fine = network_of(manifests)
-    net = average(models, stock_model, context, fine)
+    held = [trained_models(p, im) for p, im in zip(models, manifests, strict=True)]
+    leaves = [t for h in held for t in h]
+    if len({t["sha256"] for t in leaves}) != len(leaves):
+        raise StartupError("a model is given twice: once alone or in another soup, and again in a soup")
+    net = average(models, stock_model, context, fine, [len(h) for h in held])
     onnx_path = export_onnx(net, out_dir / f"{NAME}.onnx")
     m = {k: v for k, v in manifests[0].items() if k not in ("validation", "int8")}
     m["file"], m["sha256"] = onnx_path.name, sha256_file(onnx_path)
     m["source"] = {
         **manifests[0]["source"],
-        "base": "the mean of the weights of the models in training.ingredients, each fine-tuned from "
-        + manifests[0]["source"]["base"],
+        "base": SOUP_BASE + manifests[0]["source"]["base"].removeprefix(SOUP_BASE),
     }
-    m["training"] = {
-        "command": "searchlight models soup",
-        "context": context,
-        "fine": fine,
-        "ingredients": [
-            {"file": p.name, "sha256": sha256_file(p), "training": im["training"]}
-            for p, im in zip(models, manifests, strict=True)
-        ],
-    }
+    m["training"] = {"command": SOUP_COMMAND, "context": context, "fine": fine, "ingredients": leaves}
     if calibration is not None:
         ts, n, seed, recipe = calibration
         int8 = quantize(

@@ -58,6 +58,25 @@ def test_a_soup_holds_the_mean_of_its_ingredients(tmp_path: Path) -> None:
         assert torch.allclose(v, (net_a.state_dict()[k] + net_b.state_dict()[k]) / 2, atol=1e-6), k
 
 
+def test_a_soup_in_a_soup_counts_as_the_models_it_holds(tmp_path: Path) -> None:
+    """soup(soup(a, b), c) is the plain mean of a, b and c, and records the three of them."""
+    nets = {}
+    paths = {}
+    for name, shift in (("a", 0.1), ("b", 0.3), ("c", 0.8)):
+        paths[name], nets[name] = ingredient(tmp_path / name, shift)
+    inner = tmp_path / "ab" / "ssdlite_aerial.onnx"
+    soup([paths["a"], paths["b"]], inner.parent, STOCK)
+    m = json.loads(soup([inner, paths["c"]], tmp_path / "abc", STOCK).read_text())
+    assert [i["sha256"] for i in m["training"]["ingredients"]] == [sha256_file(paths[n]) for n in "abc"]
+    assert m["source"]["base"].count("the mean of the weights") == 1
+    mixed = build_model(STOCK, seed=0, context=True, init_from=tmp_path / "abc" / m["file"]).state_dict()
+    for k, v in mixed.items():
+        want = sum(nets[n].state_dict()[k] for n in "abc") / 3
+        assert torch.allclose(v, want, atol=1e-6), k
+    with pytest.raises(StartupError, match="given twice"):
+        soup([inner, paths["a"]], tmp_path / "again", STOCK)
+
+
 def test_a_soup_refuses_what_cannot_be_averaged(tmp_path: Path) -> None:
     a, _ = ingredient(tmp_path / "a", 0.1)
     b, _ = ingredient(tmp_path / "b", 0.3)
