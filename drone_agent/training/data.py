@@ -14,7 +14,7 @@ stream of crops. Boxes are (x1, y1, x2, y2) pixels throughout. The scene groups 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -76,6 +76,16 @@ class AugmentConfig:
     """The starting model's score from which a spot counts as a hard negative."""
 
 
+# The false-alarm limit on empty land frames sets the threshold, and with it the recall: as
+# small-land, with more people-free land (AU-AIR crops, fewer of them pasted into) and less sea.
+LAND_NEGATIVES = AugmentConfig(
+    shares=(0.1, 0.35, 0.4, 0.15),
+    paste_prob=0.5,
+    paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
+    patch_shares=(0.45, 0.4, 0.15),
+)
+ANNOTATED = replace(LAND_NEGATIVES.paste, label="annotated")
+
 RECIPES: dict[str, AugmentConfig] = {
     "land1": AugmentConfig(),
     # For continuing from land1: more land and HERIDAL, less sea; more, smaller pasted people
@@ -86,49 +96,22 @@ RECIPES: dict[str, AugmentConfig] = {
         paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
         patch_shares=(0.45, 0.4, 0.15),
     ),
-    # The false-alarm limit on empty land frames sets the threshold, and with it the recall: as
-    # small-land, with more people-free land (AU-AIR crops, fewer of them pasted into) and less sea.
-    "land-negatives": AugmentConfig(
-        shares=(0.1, 0.35, 0.4, 0.15),
-        paste_prob=0.5,
-        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
-        patch_shares=(0.45, 0.4, 0.15),
-    ),
+    "land-negatives": LAND_NEGATIVES,
     # As land-negatives on 320 px crops: each holds 1.56 times the ground, so more of what lies
     # around a person (and more empty ground) is seen per step.
-    "land-negatives-320": AugmentConfig(
-        crop=320,
-        shares=(0.1, 0.35, 0.4, 0.15),
-        paste_prob=0.5,
-        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
-        patch_shares=(0.45, 0.4, 0.15),
-    ),
+    "land-negatives-320": replace(LAND_NEGATIVES, crop=320),
     # As land-negatives, with half the people-free land crops centred where the starting model
     # sees a person that is not there (``hard_negatives``; needs --init-from).
-    "land-hard": AugmentConfig(
-        shares=(0.1, 0.35, 0.4, 0.15),
-        paste_prob=0.5,
-        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0)),
-        patch_shares=(0.45, 0.4, 0.15),
-        hard_focus=0.5,
-    ),
+    "land-hard": replace(LAND_NEGATIVES, hard_focus=0.5),
     # As land-negatives, with pasted people boxed as the annotators box real ones (their own
     # labelled box, carried along; a cut-out's mask box widened): mask boxes taught the network
     # boxes 0.88 times as tall as the labels, which costs matches at IoU 0.5 on small people.
-    "land-annotated": AugmentConfig(
-        shares=(0.1, 0.35, 0.4, 0.15),
-        paste_prob=0.5,
-        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0), label="annotated"),
-        patch_shares=(0.45, 0.4, 0.15),
-    ),
+    "land-annotated": replace(LAND_NEGATIVES, paste=ANNOTATED),
     # land-annotated and land-hard together: boxes as annotated, false alarms as negatives.
-    "land-annotated-hard": AugmentConfig(
-        shares=(0.1, 0.35, 0.4, 0.15),
-        paste_prob=0.5,
-        paste=PasteConfig(count=(2, 8), height=(8.0, 48.0), label="annotated"),
-        patch_shares=(0.45, 0.4, 0.15),
-        hard_focus=0.5,
-    ),
+    "land-annotated-hard": replace(LAND_NEGATIVES, paste=ANNOTATED, hard_focus=0.5),
+    # As land-annotated-hard, with half the pasted people (after the first in a crop) beside
+    # another: the model drew one box round two people walking together.
+    "land-groups": replace(LAND_NEGATIVES, paste=replace(ANNOTATED, group=0.5), hard_focus=0.5),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 

@@ -23,6 +23,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from drone_agent.vision.detectors.nms import iou_matrix
+
 Image = npt.NDArray[np.uint8]
 Mask = npt.NDArray[np.float32]
 FloatArray = npt.NDArray[np.float64]
@@ -62,6 +64,17 @@ class PasteConfig:
     looser than the body: on Manipal's and TinyPerson's training frames the labelled box is a
     median 1.27-1.31 times as tall and 1.14-1.36 times as wide as GrabCut's mask of the person, and a
     model taught mask boxes draws boxes 0.88 times as tall as the labels it is judged by."""
+    group: float = 0.0
+    """Chance that a person after the first is pasted beside one already pasted, at about its size:
+    people walk in pairs and groups, and a model that only ever saw them apart draws one box round
+    two (0: every person on its own, as all recipes before land-groups)."""
+
+
+GROUP_GAP = (0.5, 1.1)
+"""A grouped person's centre lies this many half-widths of the two boxes beside its neighbour's."""
+GROUP_MAX_IOU = 0.3
+"""Grouped people may overlap their neighbours this much (one in front of the other), never the
+labelled people of the crop."""
 
 
 ANNOTATOR_PAD = (0.1, 1.0)
@@ -236,15 +249,21 @@ def paste_people(
     shadow_k = float(rng.uniform(*cfg.shadow_strength))
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32)
     sigma_n = noise_sigma(gray)
-    placed: list[list[float]] = [list(map(float, b)) for b in (avoid if avoid is not None else [])]
+    real: list[list[float]] = [list(map(float, b)) for b in (avoid if avoid is not None else [])]
+    placed = list(real)
     out: list[list[float]] = []
+    heights: list[float] = []
     for _ in range(n):
         p = patches[int(rng.choice(len(patches), p=weights))]
         full = mask_box(p.mask)
         if full is None:
             continue
         body_h = full[3] - full[1]
-        target_h = math.exp(rng.uniform(math.log(cfg.height[0]), math.log(cfg.height[1])))
+        beside = int(rng.integers(len(out))) if out and cfg.group and rng.random() < cfg.group else None
+        if beside is None:
+            target_h = math.exp(rng.uniform(math.log(cfg.height[0]), math.log(cfg.height[1])))
+        else:
+            target_h = heights[beside] * float(rng.uniform(0.85, 1.15))
         # Enlarged much, a small person becomes a blur no camera makes.
         target_h = min(target_h, cfg.max_upscale * body_h * (squash if p.upright else 1.0))
         ky = target_h / body_h
@@ -259,15 +278,22 @@ def paste_people(
             continue
         label = _label_in_patch(p, tight, cfg.label, (ph, pw))
         for _try in range(6):
-            x = int(rng.integers(pad, side_w - pw - pad + 1))
-            y = int(rng.integers(pad, side_h - ph - pad + 1))
+            if beside is None:
+                x = int(rng.integers(pad, side_w - pw - pad + 1))
+                y = int(rng.integers(pad, side_h - ph - pad + 1))
+            else:
+                x, y = _beside(out[beside], label, rng)
+                if not (pad <= x <= side_w - pw - pad and pad <= y <= side_h - ph - pad):
+                    continue
             box = (
                 max(0.0, x + label[0]),
                 max(0.0, y + label[1]),
                 min(float(side_w), x + label[2]),
                 min(float(side_h), y + label[3]),
             )
-            if not _overlaps(box, placed):
+            if beside is None and not _overlaps(box, placed):
+                break
+            if beside is not None and not _overlaps(box, real) and _max_iou(box, out) <= GROUP_MAX_IOU:
                 break
         else:
             continue
@@ -293,4 +319,22 @@ def paste_people(
         )
         placed.append(list(box))
         out.append(list(box))
+        heights.append(target_h)
     return np.asarray(out, dtype=np.float64).reshape(-1, 4)
+
+
+def _beside(
+    neighbour: list[float], label: tuple[float, float, float, float], rng: np.random.Generator
+) -> tuple[int, int]:
+    """Where a patch goes (its top-left corner) so that its person (``label``, patch pixels) stands
+    left or right of ``neighbour`` (crop pixels), about level with it."""
+    nw, nh = neighbour[2] - neighbour[0], neighbour[3] - neighbour[1]
+    lw = label[2] - label[0]
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    cx = (neighbour[0] + neighbour[2]) / 2 + side * float(rng.uniform(*GROUP_GAP)) * (nw + lw) / 2
+    cy = (neighbour[1] + neighbour[3]) / 2 + float(rng.uniform(-0.35, 0.35)) * nh
+    return round(cx - (label[0] + label[2]) / 2), round(cy - (label[1] + label[3]) / 2)
+
+
+def _max_iou(box: tuple[float, float, float, float], others: list[list[float]]) -> float:
+    return float(iou_matrix(np.asarray([box]), np.asarray(others)).max()) if others else 0.0

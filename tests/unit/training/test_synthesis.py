@@ -9,6 +9,7 @@ import numpy as np
 
 from drone_agent.training.synthesis import (
     ANNOTATOR_PAD,
+    GROUP_MAX_IOU,
     PasteConfig,
     PersonPatch,
     mask_box,
@@ -17,6 +18,7 @@ from drone_agent.training.synthesis import (
     patches_from_boxes,
     tight_mask,
 )
+from drone_agent.vision.detectors.nms import iou_matrix
 
 RED = (230, 20, 20)
 
@@ -55,6 +57,82 @@ def test_pasted_boxes_are_the_pasted_people_drawn_back() -> None:
             best = min(found, key=lambda f: sum(abs(f[i] - b[i]) for i in range(4)))
             assert max(abs(best[i] - b[i]) for i in range(4)) <= 1.0, (best, b)
         assert all(8 <= b[3] - b[1] <= 41 for b in boxes)
+
+
+def test_grouped_people_stand_beside_each_other_and_are_all_boxed() -> None:
+    """With ``group`` every person after the first is pasted next to one already there, about as
+    tall, overlapping at most GROUP_MAX_IOU; every red pixel lies in a returned box."""
+    cfg = PasteConfig(count=(4, 4), height=(14.0, 30.0), shadow_prob=0.0, group=1.0)
+    apart = replace(cfg, group=0.0)
+    near_grouped = near_apart = 0
+    for seed in range(8):
+        img = np.full((256, 256, 3), 110, np.uint8)
+        boxes = paste_people(img, [red_cutout()], np.random.default_rng(seed), cfg)
+        assert len(boxes) >= 2
+        iou = iou_matrix(boxes, boxes)
+        np.fill_diagonal(iou, 0.0)
+        assert iou.max() <= GROUP_MAX_IOU + 1e-9
+        heights = boxes[:, 3] - boxes[:, 1]
+        assert heights.max() / heights.min() <= (1.15 / 0.85) ** 3 + 0.2
+        red = (img[..., 0] > 150) & (img[..., 1] < 90)
+        covered = np.zeros_like(red)
+        for x1, y1, x2, y2 in boxes:
+            covered[int(y1) : int(np.ceil(y2)) + 1, int(x1) : int(np.ceil(x2)) + 1] = True
+        assert not (red & ~covered).any()
+        near_grouped += _neighbours(boxes)
+        near_apart += _neighbours(
+            paste_people(
+                np.full((256, 256, 3), 110, np.uint8), [red_cutout()], np.random.default_rng(seed), apart
+            )
+        )
+    assert near_grouped >= 3 * 8 - 2 and near_apart < near_grouped / 2, (near_grouped, near_apart)
+
+
+def _neighbours(boxes: np.ndarray) -> int:
+    """People (after the first) whose centre is within 1.2 half-widths of the pair of some other's."""
+    n = 0
+    for i in range(1, len(boxes)):
+        c = (boxes[:, :2] + boxes[:, 2:]) / 2
+        w = boxes[:, 2] - boxes[:, 0]
+        d = np.abs(c[:, 0] - c[i, 0]) / ((w + w[i]) / 2)
+        dy = np.abs(c[:, 1] - c[i, 1]) / (boxes[:, 3] - boxes[:, 1])
+        d[i] = np.inf
+        n += bool(((d <= 1.2) & (dy <= 0.4)).any())
+    return n
+
+
+# What paste_people returned, and the generator's next draw, before ``group`` existed.
+BEFORE_GROUPS = [
+    (
+        [
+            [59.0, 56.2, 71.0, 89.8],
+            [10.0, 61.5, 18.0, 79.5],
+            [80.0, 62.4, 92.0, 93.6],
+            [21.0, 13.4, 33.0, 44.6],
+        ],
+        0.229384,
+    ),
+    (
+        [
+            [43.0, 75.0, 53.0, 99.0],
+            [63.0, 73.6, 75.0, 102.4],
+            [83.0, 85.4, 92.0, 104.6],
+            [53.9, 25.5, 67.1, 55.5],
+        ],
+        0.678953,
+    ),
+]
+
+
+def test_without_groups_the_old_crops_come_out_unchanged() -> None:
+    """``group`` 0 draws no extra random number: recipes made before it paste exactly as they did."""
+    for seed, (boxes, after) in enumerate(BEFORE_GROUPS):
+        rng = np.random.default_rng(seed)
+        img = np.full((128, 128, 3), 110, np.uint8)
+        got = paste_people(
+            img, [red_cutout()], rng, PasteConfig(count=(4, 4), height=(14.0, 30.0), label="annotated")
+        )
+        assert got.round(2).tolist() == boxes and round(float(rng.random()), 6) == after
 
 
 def test_shadows_darken_the_ground_outside_the_box() -> None:
