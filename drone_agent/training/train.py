@@ -62,7 +62,20 @@ NAME = "ssdlite_aerial"
 
 CHECKPOINT = "checkpoint.pt"
 # Recipe keys added after checkpoints were written, with the value those checkpoints ran with.
-RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0}
+RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0, "augment": {"paste": {"group": 0.0}}}
+
+
+def with_defaults(written: dict[str, Any], defaults: dict[str, Any] = RECIPE_DEFAULTS) -> dict[str, Any]:
+    """A checkpoint's recipe with the keys it predates filled in (nested dicts merged)."""
+    out = dict(written)
+    for k, v in defaults.items():
+        if k not in out:
+            out[k] = v
+        elif isinstance(v, dict) and isinstance(out[k], dict):
+            out[k] = with_defaults(out[k], v)
+    return out
+
+
 BEST = "best.pt"
 
 
@@ -230,7 +243,7 @@ class RunState:
 
     def load(self, path: Path, recipe: dict[str, Any]) -> None:
         ck = torch.load(path, weights_only=False)
-        written = RECIPE_DEFAULTS | ck["recipe"]
+        written = with_defaults(ck["recipe"])
         if written != recipe:
             diff = sorted(k for k in set(recipe) | set(written) if recipe.get(k) != written.get(k))
             raise StartupError(

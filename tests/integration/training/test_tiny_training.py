@@ -242,7 +242,8 @@ def test_resume_refuses_another_recipe_and_a_missing_checkpoint(tmp_path: Path) 
 
 
 def test_a_checkpoint_from_before_a_recipe_key_resumes_with_its_old_value(tmp_path: Path) -> None:
-    """Checkpoints written before ``giou`` existed ran without the term: they resume as giou 0."""
+    """Checkpoints written before ``giou`` and ``paste.group`` existed ran without either: they
+    resume as 0."""
     cfg = tiny_config(tmp_path, steps=3, run_dir=tmp_path / "r", checkpoint_every=1)
     import drone_agent.training.train as tr
 
@@ -252,7 +253,10 @@ def test_a_checkpoint_from_before_a_recipe_key_resumes_with_its_old_value(tmp_pa
     real_save = tr.RunState.save
 
     def save_old_then_stop(self: tr.RunState, path: Path, recipe: dict[str, Any]) -> None:
-        real_save(self, path, {k: v for k, v in recipe.items() if k != "giou"})
+        old = {k: v for k, v in recipe.items() if k != "giou"}
+        old["augment"] = {**old["augment"], "paste": {**old["augment"]["paste"]}}
+        del old["augment"]["paste"]["group"]
+        real_save(self, path, old)
         raise StopError
 
     with pytest.MonkeyPatch.context() as mp:
@@ -260,9 +264,12 @@ def test_a_checkpoint_from_before_a_recipe_key_resumes_with_its_old_value(tmp_pa
         with pytest.raises(StopError):
             train_model(cfg, synthetic_set())
     assert "giou" not in torch.load(tmp_path / "r" / CHECKPOINT, weights_only=False)["recipe"]
-    assert train_model(cfg, synthetic_set(), resume=True)[1].step == 3
+    grouped = replace(cfg.augment, paste=replace(cfg.augment.paste, group=0.5))
+    with pytest.raises(StartupError, match="augment"):
+        train_model(replace(cfg, augment=grouped), synthetic_set(), resume=True)
     with pytest.raises(StartupError, match="giou"):
         train_model(replace(cfg, giou=1.0), synthetic_set(), resume=True)
+    assert train_model(cfg, synthetic_set(), resume=True)[1].step == 3
 
 
 def test_a_run_continues_from_init_from_and_resume_checks_the_file(tmp_path: Path) -> None:
