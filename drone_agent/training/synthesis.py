@@ -250,7 +250,6 @@ def paste_people(
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32)
     sigma_n = noise_sigma(gray)
     real: list[list[float]] = [list(map(float, b)) for b in (avoid if avoid is not None else [])]
-    placed = list(real)
     out: list[list[float]] = []
     heights: list[float] = []
     for _ in range(n):
@@ -291,7 +290,7 @@ def paste_people(
                 min(float(side_w), x + label[2]),
                 min(float(side_h), y + label[3]),
             )
-            if beside is None and not _overlaps(box, placed):
+            if beside is None and not _overlaps(box, real + out):
                 break
             if beside is not None and not _overlaps(box, real) and _max_iou(box, out) <= GROUP_MAX_IOU:
                 break
@@ -317,7 +316,6 @@ def paste_people(
         img[y : y + ph, x : x + pw] = np.clip(region.astype(np.float32) * (1 - a) + noisy * a, 0, 255).astype(
             np.uint8
         )
-        placed.append(list(box))
         out.append(list(box))
         heights.append(target_h)
     return np.asarray(out, dtype=np.float64).reshape(-1, 4)

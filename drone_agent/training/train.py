@@ -61,6 +61,8 @@ STOCK_ONNX = "ssdlite_mobilenet_v2_person.onnx"
 NAME = "ssdlite_aerial"
 
 CHECKPOINT = "checkpoint.pt"
+BEST = "best.pt"
+
 # Recipe keys added after checkpoints were written, with the value those checkpoints ran with.
 RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0, "augment": {"paste": {"group": 0.0}}}
 
@@ -74,9 +76,6 @@ def with_defaults(written: dict[str, Any], defaults: dict[str, Any] = RECIPE_DEF
         elif isinstance(v, dict) and isinstance(out[k], dict):
             out[k] = with_defaults(out[k], v)
     return out
-
-
-BEST = "best.pt"
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +103,7 @@ class TrainConfig:
     warmup: int = 50
     giou: float = 0.0
     """Weight of the generalised-IoU term on the positives' decoded boxes (``ssd_loss``; 0: smooth L1
-    on the encodings alone, as every run before land16)."""
+    on the encodings alone, as every run before land17)."""
     ema: float = 0.0
     """Validate and export the moving average of the weights, with this decay a step
     (``WeightAverage``; 0: the weights as the last step left them)."""
