@@ -78,7 +78,8 @@ def soup(args: argparse.Namespace) -> int:
     manifest = make_soup(args.models, args.out, models_dir() / STOCK_ONNX, calibration)
     log.info("soup of %d models: %s", len(args.models), manifest)
     if not args.no_val:
-        choose_operating_point(manifest, dev, write_holdout(land, data, args.out / "holdout_land"))
+        holdout = write_holdout(land, data, args.out / "holdout_land", RECIPES[args.recipe].reviewed)
+        choose_operating_point(manifest, dev, holdout)
     return 0
 
 
@@ -110,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     handler = logging.FileHandler(run_dir / "train.log")
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
     logging.getLogger().addHandler(handler)
-    holdout = write_holdout(land, data, run_dir / "holdout_land")
+    holdout = write_holdout(land, data, run_dir / "holdout_land", RECIPES[args.recipe].reviewed)
     out = args.out or models_dir()
     cfg = TrainConfig(
         data=data,

@@ -29,6 +29,7 @@ from drone_agent.training.synthesis import (
     paste_people,
     patches_from_boxes,
 )
+from drone_agent.training.unlabelled import unlabelled_in
 from drone_agent.vision.evaluate import LabelledImage, load_dataset
 
 FloatArray = npt.NDArray[np.float64]
@@ -74,6 +75,9 @@ class AugmentConfig:
     (``hard_negatives``: where the starting model saw a person that is not there), if it has any."""
     hard_min_score: float = 0.3
     """The starting model's score from which a spot counts as a hard negative."""
+    reviewed: bool = False
+    """Treat the people the labels miss (``unlabelled``) as ignore regions, mine no hard negative on
+    them, and leave out of the hold-out the empty frames that show one."""
 
 
 # The false-alarm limit on empty land frames sets the threshold, and with it the recall: as
@@ -112,6 +116,9 @@ RECIPES: dict[str, AugmentConfig] = {
     # As land-annotated-hard, with half the pasted people (after the first in a crop) beside
     # another: the model drew one box round two people walking together.
     "land-groups": replace(LAND_NEGATIVES, paste=replace(ANNOTATED, group=0.5), hard_focus=0.5),
+    # As land-annotated-hard, with the people the labels miss neither called background nor mined
+    # as hard negatives: about one in ten of land7's hard-negative spots was a real person.
+    "land-reviewed": replace(LAND_NEGATIVES, paste=ANNOTATED, hard_focus=0.5, reviewed=True),
 }
 """Named crop recipes for ``models train --recipe``; land1 made the first land model."""
 
@@ -126,6 +133,8 @@ class Source:
     kind: str
     hard: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
     """Hard negatives (``hard_negatives.mine``): boxes away from every labelled person."""
+    unlabelled: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    """People in the frame that its labels miss (``unlabelled``), used by reviewed recipes."""
 
 
 @dataclass(slots=True)
@@ -168,7 +177,9 @@ def decode(images: list[LabelledImage]) -> dict[str, list[Source]]:
         rgb = np.ascontiguousarray(cv2.cvtColor(im.read(), cv2.COLOR_BGR2RGB), dtype=np.uint8)
         kind = kind_of(im.file.name)
         stretch = TP_UNSTRETCH_X if kind == "tp" else 1.0
-        out[kind].append(Source(rgb, im.persons.copy(), stretch, kind))
+        out[kind].append(
+            Source(rgb, im.persons.copy(), stretch, kind, unlabelled=unlabelled_in(im.file.name))
+        )
     return out
 
 
@@ -237,10 +248,10 @@ def crop_source(
     focus: bool,
     clear: bool = False,
     hard: bool = False,
-) -> tuple[Image, FloatArray]:
+) -> tuple[Image, FloatArray, FloatArray]:
     """A crop x crop window of the source after un-stretching and zooming by ``scale``: near a
     person (``focus``), near a hard negative (``hard``), anywhere, or where no labelled person is
-    (``clear``, when one is found)."""
+    (``clear``, when one is found). Returns it, its labelled people and its unlabelled ones."""
     ih, iw = s.image.shape[:2]
     sx, sy = scale * s.x_stretch, scale
     big_w, big_h = iw * sx, ih * sy
@@ -271,8 +282,9 @@ def crop_source(
     m = np.array([[sx, 0.0, -x0], [0.0, sy, -y0]])
     interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
     img = cv2.warpAffine(s.image, m, (crop, crop), flags=interp, borderMode=cv2.BORDER_CONSTANT)
-    boxes = scaled - np.array([x0, y0, x0, y0])
-    return np.asarray(img, dtype=np.uint8), boxes.reshape(-1, 4)
+    shift = np.array([x0, y0, x0, y0])
+    unlabelled = s.unlabelled * np.array([sx, sy, sx, sy]) - shift
+    return np.asarray(img, dtype=np.uint8), (scaled - shift).reshape(-1, 4), unlabelled.reshape(-1, 4)
 
 
 def heridal_mosaic(
@@ -354,12 +366,15 @@ def make_sample(ts: TrainingSet, rng: np.random.Generator, cfg: AugmentConfig) -
         focus = bool(len(s.boxes)) and rng.random() < cfg.person_focus
         # The draw only where hard negatives are used, so that other recipes keep their crops.
         hard = not focus and cfg.hard_focus > 0 and bool(len(s.hard)) and rng.random() < cfg.hard_focus
-        img, boxes = crop_source(
+        img, boxes, unlabelled = crop_source(
             s, rng, side, _log_uniform(rng, lo, hi), focus, clear=not (focus or hard), hard=hard
         )
+        if cfg.reviewed:
+            extra_ignore = unlabelled
         if kind != "tp" and rng.random() < cfg.paste_prob:
             img = img.copy()
-            pasted = paste_people(img, ts.patches, rng, cfg.paste, avoid=boxes, weights=ts.patch_weights)
+            avoid = np.concatenate([boxes, extra_ignore])
+            pasted = paste_people(img, ts.patches, rng, cfg.paste, avoid=avoid, weights=ts.patch_weights)
             boxes = np.concatenate([boxes, pasted])
     if cfg.flip and rng.random() < 0.5:
         img = np.ascontiguousarray(img[:, ::-1])

@@ -53,9 +53,11 @@ def mine(
     min_score: float,
     per_frame: int = 16,
     threads: int = 2,
+    reviewed: bool = False,
 ) -> int:
     """Set ``Source.hard`` on every frame of ``MINED_KINDS``: at most ``per_frame`` of the model's
-    boxes scored ``min_score`` or more away from the labelled people, best first. Returns how many."""
+    boxes scored ``min_score`` or more away from the labelled people (and, if ``reviewed``, from
+    the unlabelled ones), best first. Returns how many."""
     det = AerialSsdDetector(
         AerialConfig(
             threshold=min_score,
@@ -70,7 +72,7 @@ def mine(
     try:
         for kind in MINED_KINDS:
             for s in ts.sources.get(kind, []):
-                s.hard = spots(det, s, per_frame)
+                s.hard = spots(det, s, per_frame, reviewed)
                 total += len(s.hard)
     finally:
         det.close()
@@ -78,8 +80,9 @@ def mine(
     return total
 
 
-def spots(det: AerialSsdDetector, s: Source, per_frame: int) -> FloatArray:
+def spots(det: AerialSsdDetector, s: Source, per_frame: int, reviewed: bool = False) -> FloatArray:
     bgr = np.ascontiguousarray(cv2.cvtColor(s.image, cv2.COLOR_RGB2BGR), dtype=np.uint8)
     found = sorted(det.detect(bgr), key=lambda d: -d.score)
     boxes: FloatArray = np.array([d.xyxy() for d in found], dtype=np.float64).reshape(-1, 4)
-    return boxes[clear_of(boxes, s.boxes)][:per_frame]
+    people = np.concatenate([s.boxes, s.unlabelled]) if reviewed else s.boxes
+    return boxes[clear_of(boxes, people)][:per_frame]

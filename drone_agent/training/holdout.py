@@ -18,16 +18,20 @@ import numpy as np
 import numpy.typing as npt
 
 from drone_agent.training.splits import HELD_OUT_GROUPS, HR_SCALE, scene_group
+from drone_agent.training.unlabelled import unlabelled_in
 from drone_agent.vision.detectors.aerial_ssd import AerialConfig, AerialSsdDetector
 from drone_agent.vision.evaluate import LabelledImage, detect_all, evaluate, load_dataset
 
 
-def write_holdout(land_dir: Path, train_dir: Path, dest: Path) -> Path:
-    """``dest/labels.json`` over the held-out groups of aerial_land and aerial_train; returns ``dest``."""
+def write_holdout(land_dir: Path, train_dir: Path, dest: Path, reviewed: bool = False) -> Path:
+    """``dest/labels.json`` over the held-out groups of aerial_land and aerial_train; returns
+    ``dest``. If ``reviewed``, frames known to show a person their labels miss are left out."""
     dest.mkdir(parents=True, exist_ok=True)
     entries = []
     for im in load_dataset(land_dir) + load_dataset(train_dir):
         if scene_group(im.file.name) not in HELD_OUT_GROUPS:
+            continue
+        if reviewed and len(unlabelled_in(im.file.name)):
             continue
         if im.file.name.startswith("hr_"):
             img = im.read()

@@ -64,7 +64,7 @@ CHECKPOINT = "checkpoint.pt"
 BEST = "best.pt"
 
 # Recipe keys added after checkpoints were written, with the value those checkpoints ran with.
-RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0, "augment": {"paste": {"group": 0.0}}}
+RECIPE_DEFAULTS: dict[str, Any] = {"giou": 0.0, "augment": {"paste": {"group": 0.0}, "reviewed": False}}
 
 
 def with_defaults(written: dict[str, Any], defaults: dict[str, Any] = RECIPE_DEFAULTS) -> dict[str, Any]:
@@ -315,7 +315,14 @@ def train_model(
     if cfg.augment.hard_focus > 0:
         # With the starting weights, also when resuming: the same spots as the run began with.
         start = export_onnx(model, (cfg.run_dir or cfg.out_dir) / "start.onnx")
-        hard_negatives.mine(ts, start, manifest, cfg.augment.hard_min_score, threads=cfg.threads)
+        hard_negatives.mine(
+            ts,
+            start,
+            manifest,
+            cfg.augment.hard_min_score,
+            threads=cfg.threads,
+            reviewed=cfg.augment.reviewed,
+        )
     for m in model.frozen_prefix():
         for p in m.parameters():
             p.requires_grad_(False)

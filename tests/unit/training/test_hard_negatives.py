@@ -39,7 +39,7 @@ def test_a_hard_crop_holds_its_spot() -> None:
         # Where the crop lands in the frame: a marker pixel's position after cropping.
         marked = replace(s, image=np.zeros_like(s.image))
         marked.image[610, 1005] = 255
-        img, _ = crop_source(marked, rng, 256, scale, focus=False, hard=True)
+        img, _, _ = crop_source(marked, rng, 256, scale, focus=False, hard=True)
         assert img.max() > 0, "the crop missed its hard negative"
 
 
