@@ -412,6 +412,28 @@ def test_coverage_is_shown_on_the_live_and_map_screens(engineer_page: Any, stati
         line.filter(has_text=expected).wait_for(timeout=TIMEOUT_MS)
 
 
+def tap_checked_exactly(page: Any, ids: set[str]) -> None:
+    """Tap row check boxes until exactly ``ids`` are checked. The simulated drone keeps adding
+    sightings at the top of the list, so a row can move between the tap's aim and its touch: a tap
+    that checked the wrong row, or none, is answered by tapping again."""
+
+    def checked() -> set[str]:
+        found: list[str] = page.eval_on_selector_all(
+            ".sighting-rows li .row-check:checked", "boxes => boxes.map((b) => b.closest('li').dataset.id)"
+        )
+        return set(found)
+
+    def step() -> bool:
+        now = checked()
+        if now == ids:
+            return True
+        wrong = sorted((now - ids) | (ids - now))[0]
+        page.locator(f'.sighting-rows li[data-id="{wrong}"] .row-check').tap()
+        return checked() == ids
+
+    wait_until(step, timeout_s=TIMEOUT_MS / 1000, what=f"exactly {sorted(ids)} checked")
+
+
 def test_bulk_dismiss_and_touch_review(
     browser: Any, station: Station, shots: Shots, offline: Offline
 ) -> None:
@@ -427,8 +449,7 @@ def test_bulk_dismiss_and_touch_review(
             s["id"] for s in api.get("/api/sightings", params={"status": "new", "limit": 20}).json()["items"]
         ]
         two, touched = new[:2], new[2]
-        for sighting_id in two:
-            page.locator(f'.sighting-rows li[data-id="{sighting_id}"] .row-check').tap()
+        tap_checked_exactly(page, set(two))
         page.locator("sl-sightings-list[data-checked='2']").wait_for(timeout=TIMEOUT_MS)
         page.locator(".bulk-dismiss").tap()
         for sighting_id in two:
